@@ -1,0 +1,281 @@
+//! The actor process: joins a run over Zenoh, then runs training episodes with the newest
+//! bundle it has and publishes them, within the learner's credit; answers evaluation requests.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use csr_config::Config;
+use csr_protocol::{
+    ActorStats, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult,
+    Hello, Keys, Node, PROTOCOL_VERSION, Publisher, RunInfo, Subscriber,
+};
+use csr_tasks::{Task, TaskOptions};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use crate::error::ActorError;
+use crate::policies::Policies;
+use crate::rollout::{EpisodeLabel, Mode, run_episode};
+
+/// How an actor joins a run.
+#[derive(Debug, Clone)]
+pub struct ActorOptions {
+    /// The run to join (`csr/<run_id>/...`).
+    pub run_id: String,
+    /// This actor's id, unique in the run.
+    pub actor_id: String,
+    /// Zenoh endpoints to connect to (the learner's), e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// Zenoh endpoints to listen on (usually none).
+    pub listen: Vec<String>,
+    /// Steps per published chunk (long episodes travel in pieces).
+    pub chunk_steps: usize,
+    /// How long to wait for the learner when joining.
+    pub join_timeout: Duration,
+}
+
+/// What an actor did, when it stops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActorSummary {
+    /// Training env steps taken.
+    pub env_steps: u64,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Seconds spent waiting for credit.
+    pub throttled_seconds: f64,
+}
+
+/// The actor's subscriptions and publications.
+struct Channels {
+    chunks: Publisher<EpisodeChunk>,
+    stats: Publisher<ActorStats>,
+    eval_results: Publisher<EvalResult>,
+    credit: Subscriber<Credit>,
+    eval_requests: Subscriber<EvalRequest>,
+    control: Subscriber<Control>,
+    bundles: BundleReceiver,
+}
+
+/// Counters of one actor's life.
+struct Counters {
+    env_steps: u64,
+    episodes: u64,
+    allowed_env_steps: u64,
+    throttled: Duration,
+    started: Instant,
+}
+
+/// Runs an actor until the learner says stop or `stop` is set (Ctrl-C).
+pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary, ActorError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    let keys = Keys::new(&options.run_id)?;
+    let codec = Codec::default();
+    let session = runtime.block_on(csr_protocol::open(csr_protocol::peer_config(
+        &options.listen,
+        &options.connect,
+    )?))?;
+    tracing::info!(run = %options.run_id, actor = %options.actor_id, "joining");
+    let info: RunInfo = runtime.block_on(csr_protocol::fetch_run_info(
+        &session,
+        &keys,
+        codec,
+        options.join_timeout,
+    ))?;
+    let config = Config::from_toml_str(&info.config_toml, "the learner's run config")?;
+    let mut task = csr_tasks::make(
+        &config.task.name,
+        TaskOptions {
+            distractors: config.task.distractors,
+            ..TaskOptions::default()
+        },
+    )?;
+    let shapes = crate::shapes(&config, &task);
+    shapes.check(&info.shapes)?;
+    let node = Node::new(session, keys.clone(), codec, shapes.clone());
+    let _alive = runtime.block_on(node.declare_alive(&options.actor_id))?;
+
+    let instance: u64 = rand::rng().random();
+    let hello = Hello {
+        protocol_version: PROTOCOL_VERSION,
+        actor_id: options.actor_id.clone(),
+        instance,
+        shapes,
+        host: std::env::var("HOSTNAME").unwrap_or_default(),
+        pid: std::process::id(),
+    };
+    let id = &options.actor_id;
+    let (bundles, first) = runtime.block_on(node.join_bundles(&hello, options.join_timeout))?;
+    let mut channels = runtime.block_on(async {
+        let chunks = node.publisher(keys.episodes(id)?).await?;
+        chunks.wait_matched(options.join_timeout).await?;
+        Ok::<_, ActorError>(Channels {
+            chunks,
+            stats: node.publisher(keys.stats(id)?).await?,
+            eval_results: node.publisher(keys.eval_result(id)?).await?,
+            credit: node.subscribe_latest(keys.credit(id)?).await?,
+            eval_requests: node.subscribe(keys.eval_request()).await?,
+            control: node.subscribe(keys.control()).await?,
+            bundles,
+        })
+    })?;
+    let mut policies = Policies::from_bundle(&config, &first)?;
+    tracing::info!(actor = %id, version = first.version, "joined");
+
+    let base_seed = episode_seed_base(config.learner.seed, id);
+    let mut rng = StdRng::seed_from_u64(base_seed);
+    let mut counters = Counters {
+        env_steps: 0,
+        episodes: 0,
+        allowed_env_steps: 0,
+        throttled: Duration::ZERO,
+        started: Instant::now(),
+    };
+    let stopping = |channels: &Channels| {
+        stop.load(Ordering::Relaxed)
+            || matches!(
+                channels.control.try_recv(),
+                Ok(Some(Control::Stop)) | Err(_)
+            )
+    };
+
+    'episodes: loop {
+        if stopping(&channels) {
+            break;
+        }
+        if let Some(bundle) = channels.bundles.try_newer()? {
+            policies = Policies::from_bundle(&config, &bundle)?;
+        }
+        while let Some(request) = channels.eval_requests.try_recv()? {
+            let result = evaluate(&mut task, &mut policies, &config, id, &request, &mut rng)?;
+            runtime.block_on(channels.eval_results.put(&result))?;
+        }
+        // The rate limiter's credit: wait while it is used up (the learner is behind).
+        while counters.env_steps >= counters.allowed_env_steps {
+            if let Some(credit) = channels.credit.try_recv()?
+                && credit.instance == instance
+            {
+                counters.allowed_env_steps = credit.allowed_env_steps;
+                continue;
+            }
+            if stopping(&channels) {
+                break 'episodes;
+            }
+            let waited = Instant::now();
+            std::thread::sleep(Duration::from_millis(5));
+            counters.throttled += waited.elapsed();
+        }
+
+        let episode_id = counters.episodes;
+        let label = EpisodeLabel {
+            actor_id: id.clone(),
+            episode_id,
+            seed: base_seed.wrapping_add(episode_id),
+        };
+        let goal = task.sample_training_goal(&mut rng);
+        let mut failed = None;
+        let outcome = run_episode(
+            &mut task,
+            &mut policies,
+            &config,
+            Mode::Train,
+            label,
+            &goal,
+            options.chunk_steps,
+            &mut rng,
+            &mut |chunk| {
+                if failed.is_none()
+                    && let Err(err) = runtime.block_on(channels.chunks.put(&chunk))
+                {
+                    failed = Some(err);
+                }
+            },
+        )?;
+        if let Some(err) = failed {
+            return Err(err.into());
+        }
+        counters.env_steps += outcome.steps as u64;
+        counters.episodes += 1;
+        let stats = ActorStats {
+            actor_id: id.clone(),
+            env_steps: counters.env_steps,
+            episodes: counters.episodes,
+            steps_per_second: (counters.env_steps as f64
+                / counters.started.elapsed().as_secs_f64().max(1e-9))
+                as f32,
+            policy_version: policies.version(),
+            version_lag: channels.bundles.version() - policies.version(),
+            throttled_seconds: counters.throttled.as_secs_f64(),
+            rejected_messages: node.rejections().total(),
+        };
+        runtime.block_on(channels.stats.put(&stats))?;
+    }
+    tracing::info!(actor = %id, steps = counters.env_steps, "stopping");
+    Ok(ActorSummary {
+        env_steps: counters.env_steps,
+        episodes: counters.episodes,
+        throttled_seconds: counters.throttled.as_secs_f64(),
+    })
+}
+
+/// The base of an actor's episode seeds: the run seed mixed with the actor id (FNV-1a), so
+/// actors of one run explore differently and a rerun with the same seed repeats them.
+fn episode_seed_base(run_seed: u64, actor_id: &str) -> u64 {
+    actor_id
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325 ^ run_seed, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+}
+
+/// Runs the evaluation episodes of `request` (deterministic policies, the task's evaluation
+/// goal unless the request names one).
+pub fn evaluate(
+    task: &mut Task,
+    policies: &mut Policies,
+    config: &Config,
+    actor_id: &str,
+    request: &EvalRequest,
+    rng: &mut StdRng,
+) -> Result<EvalResult, ActorError> {
+    let mut returns = Vec::with_capacity(request.episodes as usize);
+    let mut successes = 0;
+    for k in 0..request.episodes {
+        let goal = match &request.goal {
+            Some(goal) => goal.clone(),
+            None => task.eval_goal(rng),
+        };
+        let label = EpisodeLabel {
+            actor_id: actor_id.to_string(),
+            episode_id: u64::from(k),
+            seed: request
+                .id
+                .wrapping_mul(1_000_003)
+                .wrapping_add(u64::from(k)),
+        };
+        let outcome = run_episode(
+            task,
+            policies,
+            config,
+            Mode::Eval,
+            label,
+            &goal,
+            usize::MAX,
+            rng,
+            &mut |_| {},
+        )?;
+        successes += u32::from(outcome.success);
+        returns.push(outcome.external_return);
+    }
+    Ok(EvalResult {
+        request_id: request.id,
+        actor_id: actor_id.to_string(),
+        policy_version: policies.version(),
+        successes,
+        episodes: request.episodes,
+        returns,
+    })
+}

@@ -1,0 +1,128 @@
+//! The networks and exploration state an actor acts with, built from one learner [`Bundle`].
+
+use csr_agent::AgentError;
+use csr_agent::counts::{CountSnapshot as Counts, VisitCounts};
+use csr_agent::device::Backend;
+use csr_agent::representation::CausalEncoder;
+use csr_agent::rnd::Rnd;
+use csr_agent::td3::{ActionBounds, PolicyNet, PolicySpec};
+use csr_config::Config;
+use csr_protocol::{Bundle, CountSnapshot, Shapes};
+use rand::Rng;
+
+/// The policy-side specs of both levels, as the config and the task shapes give them.
+pub fn policy_specs(config: &Config, shapes: &Shapes) -> (PolicySpec, PolicySpec) {
+    let low = PolicySpec {
+        obs_dim: shapes.obs_dim + shapes.subgoal_dim,
+        hidden: config.td3.hidden,
+        bounds: ActionBounds::symmetric(shapes.action_dim, 1.0),
+    };
+    let high = PolicySpec {
+        obs_dim: shapes.obs_dim + shapes.goal_dim,
+        hidden: config.td3.hidden,
+        bounds: ActionBounds::symmetric(shapes.subgoal_dim, config.hierarchy.subgoal_range),
+    };
+    (low, high)
+}
+
+/// Converts the wire form of the visit counts into the agent's.
+pub fn counts_from_wire(snapshot: &CountSnapshot, dim: usize) -> Counts {
+    Counts {
+        dim,
+        cell_size: snapshot.cell_size,
+        cells: snapshot
+            .coords
+            .chunks_exact(dim)
+            .zip(&snapshot.counts)
+            .map(|(cell, &n)| (cell.to_vec(), n))
+            .collect(),
+    }
+}
+
+/// `pi_l`, `pi_h`, `phi_c`, RND and the visit counts of one bundle version.
+pub struct Policies {
+    version: u64,
+    low: PolicyNet,
+    high: PolicyNet,
+    encoder: CausalEncoder,
+    rnd: Rnd,
+    counts: VisitCounts,
+    input: Vec<f32>,
+}
+
+impl Policies {
+    /// Builds the networks of `bundle` for a run of `config`.
+    pub fn from_bundle(config: &Config, bundle: &Bundle) -> Result<Self, AgentError> {
+        let backend = Backend::default();
+        let (low_spec, high_spec) = policy_specs(config, &bundle.shapes);
+        let mut rnd = Rnd::new(&config.exploration, bundle.shapes.subgoal_dim, backend, 0);
+        rnd.load_predictor(&bundle.rnd_predictor)?;
+        rnd.load_target(&bundle.rnd_target)?;
+        let counts = counts_from_wire(&bundle.counts, bundle.shapes.subgoal_dim);
+        Ok(Self {
+            version: bundle.version,
+            low: PolicyNet::from_bytes(low_spec, &bundle.low_actor, backend)?,
+            high: PolicyNet::from_bytes(high_spec, &bundle.high_actor, backend)?,
+            encoder: CausalEncoder::from_bytes(
+                &config.representation,
+                bundle.shapes.obs_dim,
+                &bundle.causal_encoder,
+                backend,
+            )?,
+            rnd,
+            counts: VisitCounts::restore(&counts),
+            input: Vec::new(),
+        })
+    }
+
+    /// The bundle version these networks came from (0: the untrained initial weights).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// `phi_c(s)`.
+    pub fn encode(&self, obs: &[f32]) -> Vec<f32> {
+        self.encoder
+            .encode_rows(obs)
+            .expect("observation sizes are checked against the bundle's shapes")
+    }
+
+    /// `pi_l(s, sg)`, deterministic, in [-1, 1].
+    pub fn low_action(&mut self, obs: &[f32], subgoal: &[f32]) -> Vec<f32> {
+        self.input.clear();
+        self.input.extend_from_slice(obs);
+        self.input.extend_from_slice(subgoal);
+        self.low.act(&self.input).expect("checked shapes")
+    }
+
+    /// `pi_h(s, g)`, deterministic: a subgoal relative to `phi_c(s)`.
+    pub fn high_action(&mut self, obs: &[f32], goal: &[f32]) -> Vec<f32> {
+        self.input.clear();
+        self.input.extend_from_slice(obs);
+        self.input.extend_from_slice(goal);
+        self.high.act(&self.input).expect("checked shapes")
+    }
+
+    /// The count-based subgoal of eq. (13), relative to `z = phi_c(s)`.
+    pub fn count_subgoal(
+        &self,
+        z: &[f32],
+        distance: f32,
+        extension: f32,
+        rng: &mut impl Rng,
+    ) -> Vec<f32> {
+        self.counts
+            .select_subgoal(z, distance, extension, rng)
+            .offset
+    }
+
+    /// Counts a visit of `z` (Algorithm 1, line 12).
+    pub fn record_visit(&mut self, z: &[f32]) {
+        self.counts.record(z);
+    }
+
+    /// `r_int(s)` of eq. (11), from `z = phi_c(s)`.
+    pub fn intrinsic_reward(&self, z: &[f32]) -> f32 {
+        self.rnd.intrinsic_reward(z).expect("checked shapes")[0]
+    }
+}

@@ -1,0 +1,225 @@
+//! One episode of the hierarchical agent (Algorithm 1, lines 4-15), with no networking: the
+//! actor process publishes what it returns, and `csr eval` runs it in evaluation mode.
+
+use csr_config::Config;
+use csr_protocol::{EpisodeChunk, HighLevelDecision};
+use csr_tasks::{Task, TaskError};
+use rand::Rng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, Normal};
+
+use crate::policies::Policies;
+
+/// How an episode is run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Training: exploration noise at both levels, count-based subgoals with probability p,
+    /// RND intrinsic rewards, visit counting; uniformly random actions while the policies are
+    /// untrained (bundle version 0, the learner's warm-up).
+    Train,
+    /// Evaluation: deterministic policies, no exploration, nothing recorded.
+    Eval,
+}
+
+/// What an episode came to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// Steps taken.
+    pub steps: usize,
+    /// Sum of external rewards.
+    pub external_return: f32,
+    /// Sum of intrinsic rewards.
+    pub intrinsic_return: f32,
+    /// Whether the goal was reached.
+    pub success: bool,
+}
+
+/// The parts of an episode's identity that go into every chunk.
+#[derive(Debug, Clone)]
+pub struct EpisodeLabel {
+    /// The actor running it.
+    pub actor_id: String,
+    /// Per-actor episode counter.
+    pub episode_id: u64,
+    /// Seed of the environment reset.
+    pub seed: u64,
+}
+
+/// The steps of the episode not yet handed out as a chunk.
+struct ChunkBuffer {
+    label: EpisodeLabel,
+    policy_version: u64,
+    goal: Vec<f32>,
+    next_index: u32,
+    first_step: u32,
+    observations: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    intrinsic_rewards: Vec<f32>,
+    subgoals: Vec<f32>,
+    high_level: Vec<HighLevelDecision>,
+    success: bool,
+}
+
+impl ChunkBuffer {
+    /// Hands out the buffered steps as a chunk; `obs` (the last `s_{t+1}`) opens the next one.
+    fn take(&mut self, obs: &[f32], last: bool, terminated: bool) -> EpisodeChunk {
+        let steps = self.rewards.len() as u32;
+        let chunk = EpisodeChunk {
+            actor_id: self.label.actor_id.clone(),
+            episode_id: self.label.episode_id,
+            chunk_index: self.next_index,
+            last,
+            policy_version: self.policy_version,
+            seed: self.label.seed,
+            first_step: self.first_step,
+            goal: self.goal.clone(),
+            observations: std::mem::replace(&mut self.observations, obs.to_vec()),
+            actions: std::mem::take(&mut self.actions),
+            rewards: std::mem::take(&mut self.rewards),
+            intrinsic_rewards: std::mem::take(&mut self.intrinsic_rewards),
+            subgoals: std::mem::take(&mut self.subgoals),
+            high_level: std::mem::take(&mut self.high_level),
+            success: self.success,
+            terminated: last && terminated,
+            truncated: last && !terminated,
+        };
+        self.next_index += 1;
+        self.first_step += steps;
+        chunk
+    }
+}
+
+/// Runs one episode of `task` towards `goal` and returns its outcome. In [`Mode::Train`] every
+/// `chunk_steps` steps (and at the end) the steps so far are handed to `publish` as an
+/// [`EpisodeChunk`]; in [`Mode::Eval`] nothing is published.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode(
+    task: &mut Task,
+    policies: &mut Policies,
+    config: &Config,
+    mode: Mode,
+    label: EpisodeLabel,
+    goal: &[f32],
+    chunk_steps: usize,
+    rng: &mut StdRng,
+    publish: &mut dyn FnMut(EpisodeChunk),
+) -> Result<Outcome, TaskError> {
+    let interval = config.hierarchy.subgoal_interval;
+    let range = config.hierarchy.subgoal_range;
+    let exploration = &config.exploration;
+    let train = mode == Mode::Train;
+    let random = train && policies.version() == 0;
+    let low_noise = Normal::new(0.0, config.td3.low_exploration_noise).expect("validated std");
+    let high_noise =
+        Normal::new(0.0, config.td3.high_exploration_noise * range).expect("validated std");
+
+    let mut obs = task.reset(label.seed);
+    task.set_goal(goal)?;
+    let mut z = policies.encode(&obs);
+    let mut subgoal = vec![0.0; z.len()];
+    let mut outcome = Outcome {
+        steps: 0,
+        external_return: 0.0,
+        intrinsic_return: 0.0,
+        success: false,
+    };
+    let mut chunk = ChunkBuffer {
+        policy_version: policies.version(),
+        goal: goal.to_vec(),
+        next_index: 0,
+        first_step: 0,
+        observations: obs.clone(),
+        actions: Vec::new(),
+        rewards: Vec::new(),
+        intrinsic_rewards: Vec::new(),
+        subgoals: Vec::new(),
+        high_level: Vec::new(),
+        success: false,
+        label,
+    };
+
+    for t in 0.. {
+        if t % interval == 0 {
+            // Algorithm 1, line 7: count-based with probability p, else pi_h.
+            let by_count =
+                train && exploration.count && rng.random::<f32>() < exploration.count_probability;
+            subgoal = if random {
+                (0..z.len())
+                    .map(|_| rng.random_range(-range..=range))
+                    .collect()
+            } else if by_count {
+                policies.count_subgoal(
+                    &z,
+                    exploration.count_distance,
+                    exploration.count_extension,
+                    rng,
+                )
+            } else {
+                let mut action = policies.high_action(&obs, goal);
+                if train {
+                    action.iter_mut().for_each(|a| *a += high_noise.sample(rng));
+                }
+                action
+            };
+            subgoal.iter_mut().for_each(|a| *a = a.clamp(-range, range));
+            chunk.high_level.push(HighLevelDecision {
+                step: t as u32,
+                action: subgoal.clone(),
+                by_count,
+            });
+        }
+        // Line 12: the low-level action, executed.
+        let mut action = if random {
+            (0..task.spec().action_dim)
+                .map(|_| rng.random_range(-1.0..=1.0))
+                .collect()
+        } else {
+            policies.low_action(&obs, &subgoal)
+        };
+        if train && !random {
+            action
+                .iter_mut()
+                .for_each(|a| *a = (*a + low_noise.sample(rng)).clamp(-1.0, 1.0));
+        }
+        let step = task.step(&action)?;
+        let z_next = policies.encode(&step.obs);
+        // Lines 12-13: count phi_c(s_{t+1}); its RND novelty joins the reward.
+        let intrinsic = if train {
+            policies.record_visit(&z_next);
+            if exploration.rnd {
+                policies.intrinsic_reward(&z_next)
+            } else {
+                0.0
+            }
+        } else {
+            0.0
+        };
+        outcome.steps += 1;
+        outcome.external_return += step.reward;
+        outcome.intrinsic_return += intrinsic;
+        outcome.success |= step.info.success;
+
+        chunk.observations.extend_from_slice(&step.obs);
+        chunk.actions.extend_from_slice(&action);
+        chunk.rewards.push(step.reward);
+        chunk.intrinsic_rewards.push(intrinsic);
+        chunk.subgoals.extend_from_slice(&subgoal);
+        chunk.success = outcome.success;
+
+        // Line 10, for the next step: sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1}).
+        for ((sg, now), next) in subgoal.iter_mut().zip(&z).zip(&z_next) {
+            *sg += now - next;
+        }
+        obs = step.obs;
+        z = z_next;
+        let done = step.terminated || step.truncated;
+        if train && (done || chunk.rewards.len() >= chunk_steps) {
+            publish(chunk.take(&obs, done, step.terminated));
+        }
+        if done {
+            break;
+        }
+    }
+    Ok(outcome)
+}

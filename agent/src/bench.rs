@@ -1,0 +1,182 @@
+//! Timing loops behind `csr bench learner`: the same work as
+//! `../shared/bench/td3_update_torch.py`, so the numbers compare one to one.
+
+use std::time::Instant;
+
+use csr_config::Td3Config;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use crate::device::Backend;
+use crate::td3::{ActionBounds, Batch, PolicyNet, Td3};
+
+/// Sizes of the benchmarked TD3 update (the defaults of the PyTorch script).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Td3BenchShape {
+    /// Observation size (29 ant numbers + 2-d subgoal).
+    pub obs: usize,
+    /// Action size.
+    pub act: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Hidden width.
+    pub hidden: usize,
+}
+
+impl Default for Td3BenchShape {
+    fn default() -> Self {
+        Self {
+            obs: 31,
+            act: 8,
+            batch: 128,
+            hidden: 300,
+        }
+    }
+}
+
+/// A fixed replay of random transitions, sampled uniformly like a buffer.
+struct RandomReplay {
+    shape: Td3BenchShape,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    rng: StdRng,
+    // the sampled batch, reused
+    b_obs: Vec<f32>,
+    b_action: Vec<f32>,
+    b_reward: Vec<f32>,
+    b_next_obs: Vec<f32>,
+    b_done: Vec<f32>,
+}
+
+impl RandomReplay {
+    const SIZE: usize = 20_000;
+
+    fn new(shape: Td3BenchShape, seed: u64) -> Self {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut normal = |n: usize| -> Vec<f32> {
+            (0..n)
+                .map(|_| rng.sample::<f32, _>(StandardNormal))
+                .collect()
+        };
+        let (obs, reward, next_obs) = (
+            normal(Self::SIZE * shape.obs),
+            normal(Self::SIZE),
+            normal(Self::SIZE * shape.obs),
+        );
+        let action = (0..Self::SIZE * shape.act)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        Self {
+            shape,
+            obs,
+            action,
+            reward,
+            next_obs,
+            rng,
+            b_obs: Vec::new(),
+            b_action: Vec::new(),
+            b_reward: Vec::new(),
+            b_next_obs: Vec::new(),
+            b_done: vec![0.0; shape.batch],
+        }
+    }
+
+    fn sample(&mut self) -> Batch<'_> {
+        let (o, a) = (self.shape.obs, self.shape.act);
+        self.b_obs.clear();
+        self.b_action.clear();
+        self.b_reward.clear();
+        self.b_next_obs.clear();
+        for _ in 0..self.shape.batch {
+            let i = self.rng.random_range(0..Self::SIZE);
+            self.b_obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
+            self.b_action
+                .extend_from_slice(&self.action[i * a..(i + 1) * a]);
+            self.b_reward.push(self.reward[i]);
+            self.b_next_obs
+                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+        }
+        Batch {
+            obs: &self.b_obs,
+            action: &self.b_action,
+            reward: &self.b_reward,
+            next_obs: &self.b_next_obs,
+            done: &self.b_done,
+        }
+    }
+}
+
+/// TD3 updates per second on `backend` (20 warm-up updates, then `n` timed ones).
+pub fn td3_updates_per_sec(backend: Backend, shape: Td3BenchShape, n: usize) -> f64 {
+    let config = Td3Config {
+        batch_size: shape.batch,
+        hidden: shape.hidden,
+        ..Td3Config::default()
+    };
+    let mut td3 = Td3::new(
+        shape.obs,
+        ActionBounds::symmetric(shape.act, 1.0),
+        &config,
+        backend,
+        0,
+    );
+    let mut replay = RandomReplay::new(shape, 1);
+    for _ in 0..20 {
+        td3.update(&replay.sample()).expect("bench batch fits");
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        td3.update(&replay.sample()).expect("bench batch fits");
+    }
+    n as f64 / start.elapsed().as_secs_f64()
+}
+
+/// Microseconds per single-observation [`PolicyNet::act`] call on `backend`.
+pub fn policy_act_micros(backend: Backend, shape: Td3BenchShape, n: usize) -> f64 {
+    let config = Td3Config {
+        hidden: shape.hidden,
+        ..Td3Config::default()
+    };
+    let td3 = Td3::new(
+        shape.obs,
+        ActionBounds::symmetric(shape.act, 1.0),
+        &config,
+        backend,
+        0,
+    );
+    let bytes = td3.actor_bytes().expect("actor bytes");
+    let policy = PolicyNet::from_bytes(td3.spec().clone(), &bytes, backend).expect("same shape");
+    let obs = vec![0.1; shape.obs];
+    let mut sink = 0.0;
+    for _ in 0..100 {
+        sink += policy.act(&obs).expect("one row")[0];
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        sink += policy.act(&obs).expect("one row")[0];
+    }
+    let micros = start.elapsed().as_secs_f64() * 1e6 / n as f64;
+    std::hint::black_box(sink);
+    micros
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `cargo test -p csr-agent --lib bench -- --ignored --nocapture` prints the numbers without
+    /// building the `csr` binary.
+    #[test]
+    #[ignore = "timing, not a check"]
+    fn print_numbers() {
+        for &backend in Backend::ALL {
+            let shape = Td3BenchShape::default();
+            let u = td3_updates_per_sec(backend, shape, 200);
+            let a = policy_act_micros(backend, shape, 2000);
+            println!("{backend}: {u:.1} TD3 updates/s, {a:.1} µs per policy act");
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! The error type of this crate.
+
+/// Errors of the agent crate.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// Weight bytes that belong to another architecture (or are no weights at all).
+    #[error("weights of architecture {found} cannot be loaded into {expected}")]
+    ArchitectureMismatch {
+        /// The architecture the receiver has.
+        expected: String,
+        /// The architecture the bytes describe.
+        found: String,
+    },
+    /// Weight bytes that could not be decoded.
+    #[error("corrupt weight bytes: {0}")]
+    CorruptWeights(String),
+    /// A batch or an observation whose sizes do not fit the network.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+}

@@ -1,0 +1,254 @@
+//! TD3 (Fujimoto et al., 2018) for both levels of the hierarchy: twin critics, target policy
+//! smoothing, delayed actor updates, Polyak-averaged targets.
+//!
+//! [`Td3`] is generic over the observation size and the [`ActionBounds`]; the hierarchy glue
+//! (subgoals, intrinsic rewards) lives with the learner. [`Td3::update`] reads top to bottom like
+//! cleanrl's `td3_continuous_action.py`: batch -> targets -> critic loss -> step -> delayed actor
+//! -> Polyak. [`PolicyNet`] is the inference-only actor that actor processes run per step.
+
+mod networks;
+mod policy;
+
+pub use networks::{ActionBounds, Actor, TwinCritic};
+pub use policy::{PolicyNet, PolicySpec};
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use csr_config::Td3Config;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use crate::nn::polyak_update;
+use crate::{AgentError, weights};
+
+/// One minibatch of transitions, row-major f32 slices as the learner's replay stores them.
+/// Actions are in environment units (they are normalised with the [`ActionBounds`] inside).
+#[derive(Debug, Clone, Copy)]
+pub struct Batch<'a> {
+    /// `[batch, obs_dim]`
+    pub obs: &'a [f32],
+    /// `[batch, action_dim]`, environment units.
+    pub action: &'a [f32],
+    /// `[batch]`
+    pub reward: &'a [f32],
+    /// `[batch, obs_dim]`
+    pub next_obs: &'a [f32],
+    /// `[batch]`: 1.0 where the episode terminated at this transition (no bootstrap), else 0.0.
+    /// Time-limit truncations are 0.0.
+    pub done: &'a [f32],
+}
+
+impl Batch<'_> {
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.reward.len()
+    }
+
+    /// Whether the batch holds no transition.
+    pub fn is_empty(&self) -> bool {
+        self.reward.is_empty()
+    }
+
+    fn check(&self, obs_dim: usize, action_dim: usize) -> Result<(), AgentError> {
+        let n = self.len();
+        let fields = [
+            ("obs", self.obs.len(), n * obs_dim),
+            ("action", self.action.len(), n * action_dim),
+            ("next_obs", self.next_obs.len(), n * obs_dim),
+            ("done", self.done.len(), n),
+        ];
+        for (name, found, expected) in fields {
+            if found != expected {
+                return Err(AgentError::Shape(format!(
+                    "batch.{name} has {found} numbers, expected {expected} ({n} rows)"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What one [`Td3::update`] measured (cleanrl's `losses/*` metrics).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Td3Losses {
+    /// `mse(Q1, y) + mse(Q2, y)`.
+    pub critic_loss: f32,
+    /// `-mean(Q1(s, mu(s)))`, on the updates that also step the actor.
+    pub actor_loss: Option<f32>,
+    /// Mean of Q1 over the batch (`losses/qf1_values`).
+    pub q_mean: f32,
+}
+
+/// A TD3 learner: actor, twin critics, their targets and Adam optimisers.
+pub struct Td3 {
+    spec: PolicySpec,
+    config: Td3Config,
+    device: Device,
+    actor: Actor,
+    critic: TwinCritic,
+    actor_target: Actor,
+    critic_target: TwinCritic,
+    actor_optim: ModuleOptimizer,
+    critic_optim: ModuleOptimizer,
+    /// Action scale and offset as `[1, action_dim]` rows (constants, built once).
+    action_scale: Tensor<2>,
+    action_offset: Tensor<2>,
+    rng: StdRng,
+    updates: u64,
+}
+
+impl Td3 {
+    /// A fresh learner for observations of `obs_dim` numbers and actions within `bounds`, on
+    /// `backend`'s autodiff device; networks and noise are seeded by `seed`.
+    pub fn new(
+        obs_dim: usize,
+        bounds: ActionBounds,
+        config: &Td3Config,
+        backend: crate::device::Backend,
+        seed: u64,
+    ) -> Self {
+        let spec = PolicySpec {
+            obs_dim,
+            hidden: config.hidden,
+            bounds,
+        };
+        let device = backend.autodiff_device();
+        device.seed(seed);
+        let act_dim = spec.bounds.dim();
+        let actor = Actor::new(obs_dim, config.hidden, act_dim, &device);
+        let critic = TwinCritic::new(obs_dim, config.hidden, act_dim, &device);
+        let row = |v: &[f32]| Tensor::from_data(TensorData::new(v.to_vec(), [1, act_dim]), &device);
+        Self {
+            actor_target: actor.valid(),
+            critic_target: critic.valid(),
+            actor,
+            critic,
+            actor_optim: AdamConfig::new().init(),
+            critic_optim: AdamConfig::new().init(),
+            action_scale: row(&spec.bounds.scale),
+            action_offset: row(&spec.bounds.offset),
+            spec,
+            config: config.clone(),
+            device,
+            rng: StdRng::seed_from_u64(seed),
+            updates: 0,
+        }
+    }
+
+    /// Sizes and bounds of the policy (what [`PolicyNet::from_bytes`] needs).
+    pub fn spec(&self) -> &PolicySpec {
+        &self.spec
+    }
+
+    /// Gradient updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// The deterministic action for one observation, environment units (no exploration noise).
+    pub fn act(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        self.act_batch(obs)
+    }
+
+    /// Deterministic actions for `obs.len() / obs_dim` observations, row-major, environment units.
+    pub fn act_batch(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        let rows = self.spec.rows(obs)?;
+        let x = self.tensor(obs, rows, self.spec.obs_dim).inner();
+        let a = self.actor.valid().forward(x) * self.action_scale.clone().inner()
+            + self.action_offset.clone().inner();
+        Ok(a.into_data().try_to_vec::<f32>().expect("f32 actions"))
+    }
+
+    /// One TD3 gradient update: critics every call, actor and targets every
+    /// `config.policy_delay` calls.
+    pub fn update(&mut self, batch: &Batch<'_>) -> Result<Td3Losses, AgentError> {
+        let (od, ad, n) = (self.spec.obs_dim, self.spec.bounds.dim(), batch.len());
+        batch.check(od, ad)?;
+        let cfg = &self.config;
+
+        // ---- batch -> tensors (actions to normalised units) ----
+        let obs = self.tensor(batch.obs, n, od);
+        let next_obs = self.tensor(batch.next_obs, n, od).inner();
+        let action = (self.tensor(batch.action, n, ad) - self.action_offset.clone())
+            / self.action_scale.clone();
+        let reward = self.tensor(batch.reward, n, 1).inner();
+        let not_done = (self.tensor(batch.done, n, 1).inner() - 1.0) * -1.0;
+
+        // ---- targets: y = r + gamma (1 - d) min_i Q'_i(s', clip(mu'(s') + clip(eps))) ----
+        let noise: Vec<f32> = (0..n * ad)
+            .map(|_| {
+                let e: f32 = self.rng.sample(StandardNormal);
+                (e * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+            })
+            .collect();
+        let noise = self.tensor(&noise, n, ad).inner();
+        let next_action = (self.actor_target.forward(next_obs.clone()) + noise).clamp(-1.0, 1.0);
+        let (q1_next, q2_next) = self.critic_target.forward(next_obs, next_action);
+        let min_qf_next_target = q1_next.min_pair(q2_next);
+        let y = (reward + not_done * min_qf_next_target * cfg.discount).autodiff();
+
+        // ---- critic loss and step ----
+        let (q1, q2) = self.critic.forward(obs.clone(), action);
+        let q_mean = q1.clone().mean();
+        let critic_loss = (q1 - y.clone()).square().mean() + (q2 - y).square().mean();
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        self.critic = self
+            .critic_optim
+            .step(cfg.critic_lr, self.critic.clone(), grads);
+
+        // ---- delayed actor step and Polyak targets ----
+        self.updates += 1;
+        let mut actor_loss = None;
+        if self.updates.is_multiple_of(cfg.policy_delay as u64) {
+            let frozen = self.critic.valid(); // constants here: no critic weight grads
+            let loss = -frozen.q1(obs.clone(), self.actor.forward(obs)).mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &self.actor);
+            self.actor = self
+                .actor_optim
+                .step(cfg.actor_lr, self.actor.clone(), grads);
+            actor_loss = Some(scalar(loss));
+            self.actor_target = polyak_update(self.actor_target.clone(), &self.actor, cfg.tau);
+            self.critic_target = polyak_update(self.critic_target.clone(), &self.critic, cfg.tau);
+        }
+        Ok(Td3Losses {
+            critic_loss: scalar(critic_loss),
+            actor_loss,
+            q_mean: scalar(q_mean),
+        })
+    }
+
+    /// The actor's weights as bytes for [`PolicyNet::from_bytes`] (broadcast to actors).
+    pub fn actor_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        weights::to_bytes(&self.actor.valid())
+    }
+
+    /// The critics' weights as bytes (checkpoints).
+    pub fn critic_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        weights::to_bytes(&self.critic.valid())
+    }
+
+    /// Loads actor and critic weights written by [`Td3::actor_bytes`] / [`Td3::critic_bytes`]
+    /// (a checkpoint); targets are reset to the loaded networks, optimiser state is kept.
+    pub fn load_bytes(&mut self, actor: &[u8], critic: &[u8]) -> Result<(), AgentError> {
+        let mut new_actor = self.actor.valid();
+        weights::load_bytes(&mut new_actor, actor)?;
+        let mut new_critic = self.critic.valid();
+        weights::load_bytes(&mut new_critic, critic)?;
+        self.actor_target = new_actor.clone();
+        self.critic_target = new_critic.clone();
+        self.actor = new_actor.to_device(&self.device).train();
+        self.critic = new_critic.to_device(&self.device).train();
+        Ok(())
+    }
+
+    /// `[rows, cols]` tensor on the autodiff device from a row-major slice.
+    fn tensor(&self, data: &[f32], rows: usize, cols: usize) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), &self.device)
+    }
+}
+
+fn scalar(t: Tensor<1>) -> f32 {
+    t.into_scalar::<f32>()
+}

@@ -1,0 +1,158 @@
+//! Shapes and ranges of the TD3 networks, and weights through bytes.
+
+use csr_agent::AgentError;
+use csr_agent::device::Backend;
+use csr_agent::td3::{ActionBounds, Actor, Batch, PolicyNet, PolicySpec, Td3, TwinCritic};
+use csr_config::Td3Config;
+
+use burn::tensor::{Distribution, Tensor};
+
+fn small_config() -> Td3Config {
+    Td3Config {
+        hidden: 16,
+        ..Td3Config::default()
+    }
+}
+
+#[test]
+fn network_output_shapes_and_ranges() {
+    let device = Backend::Flex.device();
+    let obs = Tensor::<2>::random([7, 5], Distribution::Normal(0.0, 100.0), &device);
+    let actor = Actor::new(5, 16, 3, &device);
+    let a = actor.forward(obs.clone());
+    assert_eq!(a.dims(), [7, 3]);
+    let a_values = a.clone().into_data().try_to_vec::<f32>().unwrap();
+    assert!(a_values.iter().all(|v| (-1.0..=1.0).contains(v)));
+    // huge inputs saturate the tanh: some entries must reach the bounds' neighbourhood
+    assert!(a_values.iter().any(|v| v.abs() > 0.9), "{a_values:?}");
+
+    let critic = TwinCritic::new(5, 16, 3, &device);
+    let (q1, q2) = critic.forward(obs.clone(), a.clone());
+    assert_eq!(q1.dims(), [7, 1]);
+    assert_eq!(q2.dims(), [7, 1]);
+    assert_ne!(
+        q1.to_data().try_to_vec::<f32>().unwrap(),
+        q2.to_data().try_to_vec::<f32>().unwrap()
+    );
+    assert_eq!(
+        critic.q1(obs, a).into_data().try_to_vec::<f32>().unwrap(),
+        q1.into_data().try_to_vec::<f32>().unwrap()
+    );
+}
+
+#[test]
+fn actions_stay_within_asymmetric_bounds() {
+    let bounds = ActionBounds::from_low_high(&[-30.0, 0.0, 5.0], &[30.0, 1.0, 6.0]);
+    let td3 = Td3::new(4, bounds.clone(), &small_config(), Backend::Flex, 3);
+    let obs: Vec<f32> = (0..4 * 50)
+        .map(|i| ((i * 37 % 101) as f32 - 50.0) * 10.0)
+        .collect();
+    let actions = td3.act_batch(&obs).unwrap();
+    assert_eq!(actions.len(), 50 * 3);
+    for row in actions.chunks(3) {
+        for (d, a) in row.iter().enumerate() {
+            let (lo, hi) = (
+                bounds.offset[d] - bounds.scale[d],
+                bounds.offset[d] + bounds.scale[d],
+            );
+            assert!((lo..=hi).contains(a), "dim {d}: {a} outside [{lo}, {hi}]");
+        }
+    }
+    assert!(matches!(td3.act(&[0.0; 3]), Err(AgentError::Shape(_))));
+}
+
+#[test]
+fn update_reports_finite_losses_and_rejects_bad_batches() {
+    let mut td3 = Td3::new(
+        2,
+        ActionBounds::symmetric(1, 2.0),
+        &small_config(),
+        Backend::Flex,
+        0,
+    );
+    let (obs, action, reward, done) = (vec![0.5; 8], vec![1.0; 4], vec![1.0; 4], vec![0.0; 4]);
+    let batch = Batch {
+        obs: &obs,
+        action: &action,
+        reward: &reward,
+        next_obs: &obs,
+        done: &done,
+    };
+    let first = td3.update(&batch).unwrap();
+    assert!(first.critic_loss.is_finite() && first.q_mean.is_finite());
+    assert_eq!(
+        first.actor_loss, None,
+        "policy_delay 2: no actor step on update 1"
+    );
+    assert!(td3.update(&batch).unwrap().actor_loss.is_some());
+    let short = Batch {
+        obs: &obs[..7],
+        ..batch
+    };
+    assert!(matches!(td3.update(&short), Err(AgentError::Shape(_))));
+}
+
+#[test]
+fn actor_weights_round_trip_bit_exactly_into_a_policy() {
+    let td3 = Td3::new(
+        6,
+        ActionBounds::symmetric(2, 10.0),
+        &small_config(),
+        Backend::Flex,
+        9,
+    );
+    let bytes = td3.actor_bytes().unwrap();
+    let policy = PolicyNet::from_bytes(td3.spec().clone(), &bytes, Backend::Flex).unwrap();
+    let obs: Vec<f32> = (0..6 * 4).map(|i| i as f32 * 0.3 - 2.0).collect();
+    let a = td3.act_batch(&obs).unwrap();
+    let b = policy.act(&obs).unwrap();
+    assert_eq!(
+        a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn checkpoint_round_trip_restores_the_same_policy() {
+    let config = small_config();
+    let bounds = ActionBounds::symmetric(2, 1.0);
+    let src = Td3::new(3, bounds.clone(), &config, Backend::Flex, 1);
+    let mut dst = Td3::new(3, bounds, &config, Backend::Flex, 2);
+    let obs = [0.3, -0.2, 0.9];
+    assert_ne!(src.act(&obs).unwrap(), dst.act(&obs).unwrap());
+    dst.load_bytes(&src.actor_bytes().unwrap(), &src.critic_bytes().unwrap())
+        .unwrap();
+    assert_eq!(src.act(&obs).unwrap(), dst.act(&obs).unwrap());
+    assert_eq!(src.critic_bytes().unwrap(), dst.critic_bytes().unwrap());
+}
+
+#[test]
+fn bytes_of_another_architecture_are_refused() {
+    let td3 = Td3::new(
+        6,
+        ActionBounds::symmetric(2, 1.0),
+        &small_config(),
+        Backend::Flex,
+        0,
+    );
+    let bytes = td3.actor_bytes().unwrap();
+    let wrong_width = PolicySpec {
+        hidden: 32,
+        ..td3.spec().clone()
+    };
+    let err = PolicyNet::from_bytes(wrong_width, &bytes, Backend::Flex).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, AgentError::ArchitectureMismatch { .. }),
+        "{text}"
+    );
+    assert!(text.contains("6x16") && text.contains("6x32"), "{text}");
+    let critic_bytes = td3.critic_bytes().unwrap();
+    let err = PolicyNet::from_bytes(td3.spec().clone(), &critic_bytes, Backend::Flex).unwrap_err();
+    assert!(
+        matches!(err, AgentError::ArchitectureMismatch { .. }),
+        "{err}"
+    );
+    let err = PolicyNet::from_bytes(td3.spec().clone(), b"junk", Backend::Flex).unwrap_err();
+    assert!(matches!(err, AgentError::CorruptWeights(_)), "{err}");
+}

@@ -1,0 +1,104 @@
+//! Typed, validated configuration of a CSR training run.
+//!
+//! One TOML file per task lives in `configs/` and mirrors the paper's Tables II and III
+//! (plus the TD3 and system settings the paper leaves to its code). [`Config::load`] parses a
+//! file into [`Config`] and validates it: an unknown key, a wrong type or an impossible value
+//! is a [`ConfigError`] that names the file and the key.
+//!
+//! # Brief overview
+//! - [`Config`]: the whole run, split by concern: [`TaskConfig`], [`HierarchyConfig`],
+//!   [`Td3Config`], [`RepresentationConfig`], [`ExplorationConfig`], [`LearnerConfig`].
+//! - Every field has a doc line and a default (Table II's value where the paper gives one), so
+//!   a file may omit keys; the files in `configs/` spell every key out anyway.
+//!
+//! # Example
+//! ```
+//! let config = csr_config::Config::from_toml_str(
+//!     "version = 1\n[task]\nname = \"pointmaze-u\"\n[hierarchy]\nsubgoal_interval = 20\n",
+//!     "inline.toml",
+//! )
+//! .unwrap();
+//! assert_eq!(config.hierarchy.subgoal_interval, 20);
+//! assert_eq!(config.representation.causal_dim, 2);
+//!
+//! let err = csr_config::Config::from_toml_str("version = 1\n[td3]\nactor_lr = -1.0\n", "bad.toml")
+//!     .unwrap_err();
+//! assert!(err.to_string().contains("td3.actor_lr"));
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+mod sections;
+mod validate;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+pub use error::ConfigError;
+pub use sections::{
+    CountStaleness, ExplorationConfig, HierarchyConfig, LearnerConfig, RepresentationConfig,
+    TaskConfig, Td3Config,
+};
+
+/// The version of the config schema that this crate reads.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// A whole training run: task, both policy levels, representation, exploration, learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Schema version of the file; must equal [`SCHEMA_VERSION`].
+    pub version: u32,
+    /// Which environment to train on.
+    #[serde(default)]
+    pub task: TaskConfig,
+    /// The two-level structure: subgoal interval H and subgoal range.
+    #[serde(default)]
+    pub hierarchy: HierarchyConfig,
+    /// TD3 settings shared by both levels (Table II and the appendix).
+    #[serde(default)]
+    pub td3: Td3Config,
+    /// The causal subgoal representation (section IV-A, IV-B; Tables II, III).
+    #[serde(default)]
+    pub representation: RepresentationConfig,
+    /// Hybrid exploration: RND and count-based subgoals (section IV-C; Table II).
+    #[serde(default)]
+    pub exploration: ExplorationConfig,
+    /// The learner process: update schedule, rate limiter, evaluation, checkpoints.
+    #[serde(default)]
+    pub learner: LearnerConfig,
+}
+
+impl Config {
+    /// Reads, parses and validates a TOML config file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|err| ConfigError::Parse {
+            file: origin.to_string(),
+            message: err.to_string(),
+        })?;
+        config
+            .validate()
+            .map_err(|(key, reason)| ConfigError::Invalid {
+                file: origin.to_string(),
+                key,
+                reason,
+            })?;
+        Ok(config)
+    }
+
+    /// The resolved config as TOML, to save beside checkpoints and run folders.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string_pretty(self).expect("a validated Config always serialises to TOML")
+    }
+}

@@ -1,0 +1,294 @@
+//! The sections of a config file. Defaults are the paper's Table II values (AntMaze-U column of
+//! Table III), or, where the paper is silent, the values of the baselines' public code
+//! (`../shared/reference/tasks.md`, last section).
+
+use serde::{Deserialize, Serialize};
+
+/// `[task]`: which environment, and its variations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Task name as `csr tasks` lists it, e.g. `antmaze-u`.
+    pub name: String,
+    /// Extra N(0, 2^2) observation dimensions appended every step (paper section V-E uses 2).
+    pub distractors: usize,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            name: "antmaze-u".to_string(),
+            distractors: 0,
+        }
+    }
+}
+
+/// `[hierarchy]`: the two-level structure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HierarchyConfig {
+    /// High-level action interval H (Table II: 20). Also the adjacency window of L_nce and the
+    /// length of the start set of L_stb.
+    pub subgoal_interval: usize,
+    /// Bound of the high-level action: each relative subgoal coordinate lies in
+    /// [-subgoal_range, subgoal_range] of the causal space (Table II's distance limit d_g = 10).
+    pub subgoal_range: f32,
+    /// HIRO-style off-policy correction of stored high-level actions (off in the paper).
+    pub off_policy_correction: bool,
+    /// Candidate subgoals tried by the off-policy correction.
+    pub correction_candidates: usize,
+}
+
+impl Default for HierarchyConfig {
+    fn default() -> Self {
+        Self {
+            subgoal_interval: 20,
+            subgoal_range: 10.0,
+            off_policy_correction: false,
+            correction_candidates: 10,
+        }
+    }
+}
+
+/// `[td3]`: TD3 at both levels (Table II; appendix A.1; HRAC's values where the paper is silent).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Td3Config {
+    /// Learning rate of both levels' actors (Table II: 1e-4).
+    pub actor_lr: f64,
+    /// Learning rate of both levels' critics (Table II: 1e-3).
+    pub critic_lr: f64,
+    /// Discount factor gamma of both levels (Table II: 0.99).
+    pub discount: f32,
+    /// Polyak averaging factor of the target networks.
+    pub tau: f32,
+    /// Minibatch size of one update.
+    pub batch_size: usize,
+    /// Width of the two hidden layers of actors and critics (appendix A.1: 300).
+    pub hidden: usize,
+    /// Std of the target policy smoothing noise, in units of the action half-range.
+    pub policy_noise: f32,
+    /// Clip of the target policy smoothing noise, in units of the action half-range.
+    pub noise_clip: f32,
+    /// The actor and the targets are updated once every `policy_delay` critic updates.
+    pub policy_delay: usize,
+    /// Std of the low-level exploration noise, in units of the action half-range.
+    pub low_exploration_noise: f32,
+    /// Std of the high-level exploration noise, in units of `hierarchy.subgoal_range`.
+    pub high_exploration_noise: f32,
+    /// Capacity of the low-level replay buffer (transitions).
+    pub low_buffer_size: usize,
+    /// Capacity of the high-level replay buffer (transitions).
+    pub high_buffer_size: usize,
+    /// Low-level gradient updates per low-level environment step of an episode.
+    pub low_updates_per_step: f32,
+    /// High-level gradient updates per low-level environment step (HRAC: one per 10 steps).
+    pub high_updates_per_step: f32,
+    /// Environment steps with uniformly random actions before the policies act.
+    pub warmup_steps: u64,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            discount: 0.99,
+            tau: 0.005,
+            batch_size: 128,
+            hidden: 300,
+            policy_noise: 0.2,
+            noise_clip: 0.5,
+            policy_delay: 2,
+            low_exploration_noise: 0.1,
+            high_exploration_noise: 0.1,
+            low_buffer_size: 200_000,
+            high_buffer_size: 200_000,
+            low_updates_per_step: 1.0,
+            high_updates_per_step: 0.1,
+            warmup_steps: 5_000,
+        }
+    }
+}
+
+/// `[representation]`: the causal subgoal representation (section IV-A, IV-B).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RepresentationConfig {
+    /// Split the latent space into z_c and z_nc with the factorisation of eq. (3). `false` is the
+    /// ablation with one undivided latent (no causal mask; the subgoal space is its first
+    /// `causal_dim` dimensions).
+    pub causal: bool,
+    /// Dimension of the causal part z_c, the subgoal space (Table II: 2).
+    pub causal_dim: usize,
+    /// Dimension of the non-causal part z_nc (Table III: 10, or 8 for HalfCheetahHurdle and
+    /// Reacher).
+    pub non_causal_dim: usize,
+    /// Width of the two hidden layers of phi_c, phi_nc and the decoder (appendix A.2, A.4: 128).
+    pub hidden: usize,
+    /// Learning rate of the encoders and decoder (Table II: 1e-4).
+    pub encoder_lr: f64,
+    /// Learning rate of the latent dynamics model (Table II: 2e-4).
+    pub dynamics_lr: f64,
+    /// Coefficient of L_dyn (Table II: 1).
+    pub dyn_coef: f32,
+    /// Coefficient c of L_rec in eq. (6) (Table II: 2). 0 disables the term.
+    pub rec_coef: f32,
+    /// Coefficient alpha of L_nce in eq. (10) (Table III: 5 on AntMaze-U, 0.1 or 1 elsewhere).
+    pub nce_coef: f32,
+    /// Offset epsilon added to negative similarities in eq. (7) (Table II: 0.1).
+    pub nce_offset: f32,
+    /// Temperature tau of eq. (7) (not given in the paper).
+    pub nce_temperature: f32,
+    /// Positive (adjacent, |j - k| < H) samples per anchor in L_nce.
+    pub nce_positives: usize,
+    /// Negative (non-adjacent) samples per anchor in L_nce.
+    pub nce_negatives: usize,
+    /// Coefficient beta of L_stb in eq. (10) (Table II: 0.1). 0 disables the term.
+    pub stb_coef: f32,
+    /// Fraction of buffer states with the lowest L_nce that form the priority set (paper: 30%).
+    pub priority_fraction: f32,
+    /// Update the representation every f episodes (Table II: 100).
+    pub update_every_episodes: u64,
+    /// Gradient steps of L_repr in one representation update round.
+    pub updates_per_round: usize,
+    /// Minibatch size of one representation gradient step.
+    pub batch_size: usize,
+    /// Attention heads of the latent dynamics block (appendix A.3: 4).
+    pub dynamics_heads: usize,
+    /// Embedding width per attention head (appendix A.3: 32).
+    pub dynamics_head_dim: usize,
+    /// Hidden width of the per-token embedding MLP (appendix A.3: 32).
+    pub token_hidden: usize,
+}
+
+impl Default for RepresentationConfig {
+    fn default() -> Self {
+        Self {
+            causal: true,
+            causal_dim: 2,
+            non_causal_dim: 10,
+            hidden: 128,
+            encoder_lr: 1e-4,
+            dynamics_lr: 2e-4,
+            dyn_coef: 1.0,
+            rec_coef: 2.0,
+            nce_coef: 5.0,
+            nce_offset: 0.1,
+            nce_temperature: 1.0,
+            nce_positives: 4,
+            nce_negatives: 32,
+            stb_coef: 0.1,
+            priority_fraction: 0.3,
+            update_every_episodes: 100,
+            updates_per_round: 100,
+            batch_size: 128,
+            dynamics_heads: 4,
+            dynamics_head_dim: 32,
+            token_hidden: 32,
+        }
+    }
+}
+
+/// How the count grid follows a representation update (phi_c moves the cells under the counts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CountStaleness {
+    /// Rebuild the counts by re-embedding stored states with the new phi_c.
+    ReEmbed,
+    /// Keep the counts and multiply them by `count_decay` after each representation update.
+    Decay,
+}
+
+/// `[exploration]`: hybrid exploration in the subgoal space (section IV-C).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExplorationConfig {
+    /// Add the RND intrinsic reward of eq. (11) to the external reward.
+    pub rnd: bool,
+    /// Learning rate of the RND predictor (Table II: 2e-4).
+    pub rnd_lr: f64,
+    /// Update the RND predictor every f_R episodes (Table II: 50).
+    pub rnd_update_every_episodes: u64,
+    /// Gradient steps of L_rnd (eq. 12) in one RND update round.
+    pub rnd_updates_per_round: usize,
+    /// Threshold r_max of the intrinsic reward (Table II: 0.8).
+    pub intrinsic_reward_max: f32,
+    /// Width of the two hidden layers of the RND networks (appendix A.5: 128).
+    pub rnd_hidden: usize,
+    /// Output dimension of the RND predictor and target.
+    pub rnd_output_dim: usize,
+    /// Select subgoals by visit counts (eq. 13) with probability `count_probability`.
+    pub count: bool,
+    /// Edge of a cell of the visit-count grid in the causal space (Table II: 1).
+    pub count_cell_size: f32,
+    /// Distance limit d_g of eq. (13) (Table II: 10).
+    pub count_distance: f32,
+    /// Scaling factor delta of eq. (13) (Table II: 3).
+    pub count_extension: f32,
+    /// Probability p of count-based subgoal selection (Table II: 0.3).
+    pub count_probability: f32,
+    /// What happens to the counts when phi_c is updated.
+    pub count_staleness: CountStaleness,
+    /// Multiplier of every count after a representation update, for `count_staleness = "decay"`.
+    pub count_decay: f32,
+}
+
+impl Default for ExplorationConfig {
+    fn default() -> Self {
+        Self {
+            rnd: true,
+            rnd_lr: 2e-4,
+            rnd_update_every_episodes: 50,
+            rnd_updates_per_round: 50,
+            intrinsic_reward_max: 0.8,
+            rnd_hidden: 128,
+            rnd_output_dim: 16,
+            count: true,
+            count_cell_size: 1.0,
+            count_distance: 10.0,
+            count_extension: 3.0,
+            count_probability: 0.3,
+            count_staleness: CountStaleness::ReEmbed,
+            count_decay: 0.5,
+        }
+    }
+}
+
+/// `[learner]`: the learner process and the run as a whole.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LearnerConfig {
+    /// Seed of the run; actor k seeds its episodes from `seed` and k.
+    pub seed: u64,
+    /// Stop after this many environment steps (all actors together); 0 means no limit.
+    pub total_env_steps: u64,
+    /// Rate limiter: gradient updates (of the low level) per received environment step.
+    pub updates_per_env_step: f32,
+    /// Rate limiter margin: how many environment steps actors may run ahead of the ratio before
+    /// they are throttled.
+    pub rate_margin_steps: u64,
+    /// Evaluate every this many environment steps (paper: 50,000).
+    pub eval_every_steps: u64,
+    /// Episodes per evaluation (paper: 10), deterministic policy, fixed evaluation goal.
+    pub eval_episodes: usize,
+    /// Write a checkpoint every this many environment steps (and always on a clean stop).
+    pub checkpoint_every_steps: u64,
+    /// Episodes kept in the store the representation samples from (L_nce, L_stb need episodes).
+    pub episode_store_episodes: usize,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            total_env_steps: 0,
+            updates_per_env_step: 1.0,
+            rate_margin_steps: 20_000,
+            eval_every_steps: 50_000,
+            eval_episodes: 10,
+            checkpoint_every_steps: 100_000,
+            episode_store_episodes: 2_000,
+        }
+    }
+}

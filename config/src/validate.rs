@@ -1,0 +1,170 @@
+//! Value checks that TOML types cannot express. Each failure names the dotted key.
+
+use crate::{Config, SCHEMA_VERSION};
+
+/// A failed check: the dotted key and what is wrong with its value.
+pub(crate) type Invalid = (String, String);
+
+fn fail(key: &str, reason: impl Into<String>) -> Invalid {
+    (key.to_string(), reason.into())
+}
+
+fn positive(key: &str, value: f64) -> Result<(), Invalid> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(fail(
+            key,
+            format!("must be a finite number > 0, got {value}"),
+        ))
+    }
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), Invalid> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(fail(
+            key,
+            format!("must be a finite number >= 0, got {value}"),
+        ))
+    }
+}
+
+fn unit_interval(key: &str, value: f64) -> Result<(), Invalid> {
+    if (0.0..=1.0).contains(&value) {
+        Ok(())
+    } else {
+        Err(fail(key, format!("must lie in [0, 1], got {value}")))
+    }
+}
+
+fn at_least_one(key: &str, value: u64) -> Result<(), Invalid> {
+    if value >= 1 {
+        Ok(())
+    } else {
+        Err(fail(key, "must be at least 1, got 0"))
+    }
+}
+
+impl Config {
+    /// Checks every value that the types alone do not constrain.
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
+        if self.version != SCHEMA_VERSION {
+            return Err(fail(
+                "version",
+                format!(
+                    "this csr reads config version {SCHEMA_VERSION}, the file says {}",
+                    self.version
+                ),
+            ));
+        }
+        if self.task.name.trim().is_empty() {
+            return Err(fail("task.name", "must name a task (see `csr tasks`)"));
+        }
+
+        let h = &self.hierarchy;
+        at_least_one("hierarchy.subgoal_interval", h.subgoal_interval as u64)?;
+        positive("hierarchy.subgoal_range", h.subgoal_range.into())?;
+        at_least_one(
+            "hierarchy.correction_candidates",
+            h.correction_candidates as u64,
+        )?;
+
+        let t = &self.td3;
+        positive("td3.actor_lr", t.actor_lr)?;
+        positive("td3.critic_lr", t.critic_lr)?;
+        unit_interval("td3.discount", t.discount.into())?;
+        unit_interval("td3.tau", t.tau.into())?;
+        positive("td3.tau", t.tau.into())?;
+        at_least_one("td3.batch_size", t.batch_size as u64)?;
+        at_least_one("td3.hidden", t.hidden as u64)?;
+        non_negative("td3.policy_noise", t.policy_noise.into())?;
+        non_negative("td3.noise_clip", t.noise_clip.into())?;
+        at_least_one("td3.policy_delay", t.policy_delay as u64)?;
+        non_negative("td3.low_exploration_noise", t.low_exploration_noise.into())?;
+        non_negative(
+            "td3.high_exploration_noise",
+            t.high_exploration_noise.into(),
+        )?;
+        at_least_one("td3.low_buffer_size", t.low_buffer_size as u64)?;
+        at_least_one("td3.high_buffer_size", t.high_buffer_size as u64)?;
+        non_negative("td3.low_updates_per_step", t.low_updates_per_step.into())?;
+        non_negative("td3.high_updates_per_step", t.high_updates_per_step.into())?;
+
+        let r = &self.representation;
+        at_least_one("representation.causal_dim", r.causal_dim as u64)?;
+        if r.causal && r.non_causal_dim == 0 {
+            return Err(fail(
+                "representation.non_causal_dim",
+                "must be at least 1 when representation.causal = true",
+            ));
+        }
+        at_least_one("representation.hidden", r.hidden as u64)?;
+        positive("representation.encoder_lr", r.encoder_lr)?;
+        positive("representation.dynamics_lr", r.dynamics_lr)?;
+        non_negative("representation.dyn_coef", r.dyn_coef.into())?;
+        non_negative("representation.rec_coef", r.rec_coef.into())?;
+        non_negative("representation.nce_coef", r.nce_coef.into())?;
+        non_negative("representation.nce_offset", r.nce_offset.into())?;
+        positive("representation.nce_temperature", r.nce_temperature.into())?;
+        at_least_one("representation.nce_positives", r.nce_positives as u64)?;
+        at_least_one("representation.nce_negatives", r.nce_negatives as u64)?;
+        non_negative("representation.stb_coef", r.stb_coef.into())?;
+        unit_interval(
+            "representation.priority_fraction",
+            r.priority_fraction.into(),
+        )?;
+        at_least_one(
+            "representation.update_every_episodes",
+            r.update_every_episodes,
+        )?;
+        at_least_one(
+            "representation.updates_per_round",
+            r.updates_per_round as u64,
+        )?;
+        at_least_one("representation.batch_size", r.batch_size as u64)?;
+        at_least_one("representation.dynamics_heads", r.dynamics_heads as u64)?;
+        at_least_one(
+            "representation.dynamics_head_dim",
+            r.dynamics_head_dim as u64,
+        )?;
+        at_least_one("representation.token_hidden", r.token_hidden as u64)?;
+
+        let e = &self.exploration;
+        positive("exploration.rnd_lr", e.rnd_lr)?;
+        at_least_one(
+            "exploration.rnd_update_every_episodes",
+            e.rnd_update_every_episodes,
+        )?;
+        at_least_one(
+            "exploration.rnd_updates_per_round",
+            e.rnd_updates_per_round as u64,
+        )?;
+        non_negative(
+            "exploration.intrinsic_reward_max",
+            e.intrinsic_reward_max.into(),
+        )?;
+        at_least_one("exploration.rnd_hidden", e.rnd_hidden as u64)?;
+        at_least_one("exploration.rnd_output_dim", e.rnd_output_dim as u64)?;
+        positive("exploration.count_cell_size", e.count_cell_size.into())?;
+        positive("exploration.count_distance", e.count_distance.into())?;
+        positive("exploration.count_extension", e.count_extension.into())?;
+        unit_interval("exploration.count_probability", e.count_probability.into())?;
+        unit_interval("exploration.count_decay", e.count_decay.into())?;
+
+        let l = &self.learner;
+        non_negative(
+            "learner.updates_per_env_step",
+            l.updates_per_env_step.into(),
+        )?;
+        at_least_one("learner.eval_every_steps", l.eval_every_steps)?;
+        at_least_one("learner.eval_episodes", l.eval_episodes as u64)?;
+        at_least_one("learner.checkpoint_every_steps", l.checkpoint_every_steps)?;
+        at_least_one(
+            "learner.episode_store_episodes",
+            l.episode_store_episodes as u64,
+        )?;
+        Ok(())
+    }
+}

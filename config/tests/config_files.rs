@@ -1,0 +1,136 @@
+//! The shipped `configs/*.toml` load, and bad files are refused with errors naming key and file.
+
+use std::path::PathBuf;
+
+use csr_config::{Config, ConfigError};
+
+fn configs_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+fn antmaze_u_text() -> String {
+    std::fs::read_to_string(configs_dir().join("antmaze-u.toml")).unwrap()
+}
+
+#[test]
+fn every_shipped_config_loads_and_names_its_own_task() {
+    let mut seen = 0;
+    for entry in std::fs::read_dir(configs_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                path.file_stem().unwrap().to_str().unwrap(),
+                config.task.name,
+                "{} trains another task than its name says",
+                path.display()
+            );
+            seen += 1;
+        }
+    }
+    assert_eq!(seen, 8, "one config per task");
+}
+
+#[test]
+fn shipped_values_follow_tables_two_and_three() {
+    let u = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
+    assert_eq!(u.hierarchy.subgoal_interval, 20);
+    assert_eq!(u.representation.nce_coef, 5.0);
+    assert_eq!(u.representation.non_causal_dim, 10);
+    assert_eq!(u.exploration.intrinsic_reward_max, 0.8);
+    assert_eq!(u.representation.update_every_episodes, 100);
+    assert_eq!(u.exploration.rnd_update_every_episodes, 50);
+    let cheetah = Config::load(configs_dir().join("halfcheetah-hurdle.toml")).unwrap();
+    assert_eq!(cheetah.representation.non_causal_dim, 8);
+    assert_eq!(cheetah.representation.nce_coef, 1.0);
+    let s = Config::load(configs_dir().join("antmaze-s.toml")).unwrap();
+    assert_eq!(s.representation.nce_coef, 0.1);
+}
+
+#[test]
+fn the_defaults_are_the_antmaze_u_file() {
+    let file = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
+    let defaults = Config::from_toml_str("version = 1", "defaults").unwrap();
+    assert_eq!(file, defaults);
+}
+
+#[test]
+fn the_resolved_config_round_trips_through_toml() {
+    let config = Config::from_toml_str(&antmaze_u_text(), "antmaze-u.toml").unwrap();
+    let again = Config::from_toml_str(&config.to_toml_string(), "resolved.toml").unwrap();
+    assert_eq!(config, again);
+}
+
+#[test]
+fn an_unknown_key_is_named_with_the_file() {
+    let text = antmaze_u_text().replace("tau = 0.005", "tau = 0.005\ntua = 1.0");
+    let err = Config::from_toml_str(&text, "typo.toml").unwrap_err();
+    assert!(matches!(err, ConfigError::Parse { .. }));
+    let message = err.to_string();
+    assert!(message.contains("typo.toml"), "{message}");
+    assert!(message.contains("tua"), "{message}");
+}
+
+#[test]
+fn a_wrong_type_is_named_with_the_file() {
+    let text = antmaze_u_text().replace(
+        "batch_size = 128\nhidden = 300",
+        "batch_size = \"big\"\nhidden = 300",
+    );
+    let message = Config::from_toml_str(&text, "types.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("types.toml"), "{message}");
+    assert!(message.contains("batch_size"), "{message}");
+}
+
+#[test]
+fn impossible_values_name_their_key() {
+    for (from, to, key) in [
+        (
+            "subgoal_interval = 20",
+            "subgoal_interval = 0",
+            "hierarchy.subgoal_interval",
+        ),
+        ("actor_lr = 0.0001", "actor_lr = -0.0001", "td3.actor_lr"),
+        (
+            "count_probability = 0.3",
+            "count_probability = 1.5",
+            "exploration.count_probability",
+        ),
+        (
+            "nce_temperature = 1.0",
+            "nce_temperature = 0.0",
+            "representation.nce_temperature",
+        ),
+        ("discount = 0.99", "discount = nan", "td3.discount"),
+    ] {
+        let text = antmaze_u_text().replace(from, to);
+        assert_ne!(text, antmaze_u_text(), "{from} not in the file");
+        let err = Config::from_toml_str(&text, "bad.toml").unwrap_err();
+        match &err {
+            ConfigError::Invalid { file, key: k, .. } => {
+                assert_eq!(file, "bad.toml");
+                assert_eq!(k, key);
+            }
+            other => panic!("{to}: expected Invalid, got {other}"),
+        }
+    }
+}
+
+#[test]
+fn a_config_of_another_schema_version_is_refused() {
+    let text = antmaze_u_text().replace("version = 1", "version = 7");
+    let message = Config::from_toml_str(&text, "v7.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("`version`"), "{message}");
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let message = Config::load("/nonexistent/csr.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("/nonexistent/csr.toml"), "{message}");
+}

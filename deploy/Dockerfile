@@ -1,0 +1,10 @@
+# The csr image, built FROM scratch: this machine has no registry to pull a base image from.
+# `deploy/build-image.sh` stages the rootfs: the csr binary, libmujoco.so.3.17.0, the shared
+# libraries the binary links (found with ldd), the dynamic loader, the task configs and the
+# Zenoh configs. One image runs both roles: `csr learner ...` or `csr actor ...`.
+FROM scratch
+COPY rootfs/ /
+ENV LD_LIBRARY_PATH=/usr/local/lib RUST_LOG=info
+WORKDIR /csr
+ENTRYPOINT ["/usr/local/bin/csr"]
+CMD ["--help"]

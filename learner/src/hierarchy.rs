@@ -1,0 +1,88 @@
+//! The low-level TD3 batch, relabelled with the current representation (section III-A).
+//!
+//! The low-level replay keeps raw states `s_t, s_{t+1}` and the subgoal `sg_t` the actor saw.
+//! At sample time, with the learner's current `phi_c`:
+//!
+//! ```text
+//! sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1})            (subgoal transition)
+//! r_t      = -|| phi_c(s_t) + sg_t - phi_c(s_{t+1}) ||_2  = -|| sg_{t+1} ||_2
+//! obs      = [s_t | sg_t],   next_obs = [s_{t+1} | sg_{t+1}]
+//! ```
+
+use csr_agent::AgentError;
+use csr_agent::representation::Representation;
+use csr_agent::td3::Batch as Td3Batch;
+use rand::Rng;
+
+use crate::replay::{Batch, ReplayBuffer, ReplaySpec, concat_rows};
+
+/// A reusable low-level minibatch: the raw sample and the TD3 inputs built from it.
+pub struct LowLevelBatch {
+    raw: Batch,
+    subgoal_dim: usize,
+    next_subgoal: Vec<f32>,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+}
+
+impl LowLevelBatch {
+    /// An empty batch for a low-level replay of `spec` (`extra_dim` = subgoal dimension).
+    pub fn new(spec: &ReplaySpec) -> Self {
+        Self {
+            raw: Batch::new(spec),
+            subgoal_dim: spec.extra_dim,
+            next_subgoal: Vec::new(),
+            obs: Vec::new(),
+            next_obs: Vec::new(),
+        }
+    }
+
+    /// Samples `size` transitions from `replay` and relabels them with `representation`'s
+    /// current `phi_c` (see the module docs).
+    pub fn sample(
+        &mut self,
+        replay: &ReplayBuffer,
+        representation: &Representation,
+        size: usize,
+        rng: &mut impl Rng,
+    ) -> Result<(), AgentError> {
+        replay
+            .sample_into(size, rng, &mut self.raw)
+            .map_err(|e| AgentError::Shape(e.to_string()))?;
+        let obs_dim = replay.spec().obs_dim;
+        let z = representation.encode_causal(&self.raw.obs)?;
+        let z_next = representation.encode_causal(&self.raw.next_obs)?;
+        let k = self.subgoal_dim;
+        self.next_subgoal.clear();
+        for (row, reward) in self.raw.reward.iter_mut().enumerate() {
+            let mut norm2 = 0.0;
+            for d in 0..k {
+                let i = row * k + d;
+                let next = self.raw.extra[i] + z[i] - z_next[i];
+                self.next_subgoal.push(next);
+                norm2 += next * next;
+            }
+            *reward = -f32::sqrt(norm2);
+        }
+        concat_rows(&self.raw.obs, obs_dim, &self.raw.extra, k, &mut self.obs);
+        concat_rows(
+            &self.raw.next_obs,
+            obs_dim,
+            &self.next_subgoal,
+            k,
+            &mut self.next_obs,
+        );
+        Ok(())
+    }
+
+    /// The sampled batch as TD3 sees it.
+    pub fn td3(&self) -> Td3Batch<'_> {
+        Td3Batch {
+            obs: &self.obs,
+            action: &self.raw.action,
+            reward: &self.raw.reward,
+            next_obs: &self.next_obs,
+            done: &self.raw.done,
+        }
+    }
+}

@@ -1,0 +1,404 @@
+//! The learning side of Algorithm 1: everything the learner owns (both TD3 levels, the
+//! representation, RND, the visit counts, the replay buffers, the episode store, the rate
+//! limiter) and the per-episode update schedule (lines 16-22). No networking: the node feeds it
+//! episodes and broadcasts what it returns.
+
+use csr_agent::AgentError;
+use csr_agent::counts::VisitCounts;
+use csr_agent::device::Backend;
+use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
+use csr_agent::representation::Representation;
+use csr_agent::rnd::Rnd;
+use csr_agent::td3::{ActionBounds, Batch as Td3Batch, Td3};
+use csr_config::Config;
+use csr_protocol::{Bundle, Shapes};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+use crate::assembly::Episode;
+use crate::hierarchy::LowLevelBatch;
+use crate::rate_limiter::{RateLimit, RateLimiter};
+use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
+use crate::transitions::{push_high_level, push_low_level};
+
+/// Losses and counts of one update round, for the metrics (`losses/...`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RoundReport {
+    /// Low-level TD3 updates run.
+    pub low_updates: u64,
+    /// High-level TD3 updates run.
+    pub high_updates: u64,
+    /// `(key, value)` pairs: mean losses of the round.
+    pub losses: Vec<(&'static str, f32)>,
+    /// Whether the representation was updated this round.
+    pub representation_updated: bool,
+    /// Whether RND was updated this round.
+    pub rnd_updated: bool,
+}
+
+impl RoundReport {
+    /// Whether anything changed, so that a new bundle is due.
+    pub fn changed_weights(&self) -> bool {
+        self.low_updates + self.high_updates > 0 || self.representation_updated || self.rnd_updated
+    }
+}
+
+/// Running mean of a loss over a round.
+#[derive(Default)]
+struct Mean(f64, u32);
+
+impl Mean {
+    fn add(&mut self, value: f32) {
+        self.0 += f64::from(value);
+        self.1 += 1;
+    }
+
+    fn push_to(&self, key: &'static str, out: &mut Vec<(&'static str, f32)>) {
+        if self.1 > 0 {
+            out.push((key, (self.0 / f64::from(self.1)) as f32));
+        }
+    }
+}
+
+/// The learner's whole state (see the module docs).
+pub struct Trainer {
+    config: Config,
+    shapes: Shapes,
+    low: Td3,
+    high: Td3,
+    representation: Representation,
+    rnd: Rnd,
+    counts: VisitCounts,
+    low_replay: ReplayBuffer,
+    high_replay: ReplayBuffer,
+    store: EpisodeStore,
+    rate: RateLimiter,
+    rng: StdRng,
+    low_batch: LowLevelBatch,
+    high_batch: Batch,
+    episodes: u64,
+    version: u64,
+}
+
+impl Trainer {
+    /// Fresh networks and empty buffers for a run of `config` on a task of `shapes`.
+    pub fn new(config: &Config, shapes: Shapes) -> Result<Self, AgentError> {
+        let backend = Backend::default();
+        let seed = config.learner.seed;
+        let (obs, act, goal, sub) = (
+            shapes.obs_dim,
+            shapes.action_dim,
+            shapes.goal_dim,
+            shapes.subgoal_dim,
+        );
+        let range = config.hierarchy.subgoal_range;
+        let low_spec = ReplaySpec {
+            obs_dim: obs,
+            action_dim: act,
+            extra_dim: sub,
+            capacity: config.td3.low_buffer_size,
+        };
+        let high_spec = ReplaySpec {
+            obs_dim: obs + goal,
+            action_dim: sub,
+            extra_dim: 0,
+            capacity: config.td3.high_buffer_size,
+        };
+        let rate = RateLimiter::new(RateLimit {
+            updates_per_env_step: config.learner.updates_per_env_step,
+            margin_steps: config.learner.rate_margin_steps,
+            warmup_steps: config.td3.warmup_steps,
+        })
+        .map_err(|e| AgentError::Shape(e.to_string()))?;
+        Ok(Self {
+            low: Td3::new(
+                obs + sub,
+                ActionBounds::symmetric(act, 1.0),
+                &config.td3,
+                backend,
+                seed,
+            ),
+            high: Td3::new(
+                obs + goal,
+                ActionBounds::symmetric(sub, range),
+                &config.td3,
+                backend,
+                seed + 1,
+            ),
+            representation: Representation::new(
+                &config.representation,
+                config.hierarchy.subgoal_interval,
+                obs,
+                act,
+                backend,
+                seed + 2,
+            ),
+            rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
+            counts: VisitCounts::new(sub, config.exploration.count_cell_size),
+            low_batch: LowLevelBatch::new(&low_spec),
+            high_batch: Batch::new(&high_spec),
+            low_replay: ReplayBuffer::new(low_spec),
+            high_replay: ReplayBuffer::new(high_spec),
+            store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
+            rate,
+            rng: StdRng::seed_from_u64(seed + 4),
+            episodes: 0,
+            version: 0,
+            shapes,
+            config: config.clone(),
+        })
+    }
+
+    /// The run's config.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The task and model shapes.
+    pub fn shapes(&self) -> &Shapes {
+        &self.shapes
+    }
+
+    /// Episodes received.
+    pub fn episodes(&self) -> u64 {
+        self.episodes
+    }
+
+    /// Env steps received.
+    pub fn env_steps(&self) -> u64 {
+        self.rate.env_steps()
+    }
+
+    /// The current policy version (0: the initial, untrained weights).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// The rate limiter (credits for actors).
+    pub fn rate(&self) -> &RateLimiter {
+        &self.rate
+    }
+
+    /// Sizes of the low- and high-level replay buffers.
+    pub fn replay_sizes(&self) -> (usize, usize) {
+        (self.low_replay.len(), self.high_replay.len())
+    }
+
+    /// Stores a finished episode (Algorithm 1, lines 8, 12 and 14): both replay buffers, the
+    /// representation's episode store, and the visit counts under the current `phi_c`.
+    pub fn ingest(&mut self, episode: &Episode) -> Result<(), AgentError> {
+        push_low_level(episode, &mut self.low_replay);
+        push_high_level(episode, self.shapes.obs_dim, &mut self.high_replay);
+        let visited = &episode.observations[self.shapes.obs_dim..];
+        self.counts
+            .record_rows(&self.representation.encode_causal(visited)?);
+        self.store.push(StoredEpisode {
+            observations: episode.observations.clone(),
+            actions: episode.actions.clone(),
+        });
+        self.rate.record_env_steps(episode.steps() as u64);
+        self.episodes += 1;
+        Ok(())
+    }
+
+    /// The updates due after an episode (Algorithm 1, lines 16-22): the TD3 updates the rate
+    /// limiter owes (high level in proportion `high_updates_per_step / low_updates_per_step`),
+    /// the representation every `f` episodes (then the counts follow `phi_c`), RND every
+    /// `f_R` episodes. Bumps the version when any weight changed.
+    pub fn train_round(&mut self) -> Result<RoundReport, AgentError> {
+        let mut report = RoundReport::default();
+        let owed = self.rate.updates_owed();
+        let td3 = &self.config.td3;
+        let high_share = if td3.low_updates_per_step > 0.0 {
+            td3.high_updates_per_step / td3.low_updates_per_step
+        } else {
+            0.0
+        };
+        let high_owed = (owed as f32 * high_share).round() as u64;
+        let batch_size = td3.batch_size;
+        let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
+        if owed > 0 && !self.low_replay.is_empty() {
+            for _ in 0..owed {
+                self.low_batch.sample(
+                    &self.low_replay,
+                    &self.representation,
+                    batch_size,
+                    &mut self.rng,
+                )?;
+                let losses = self.low.update(&self.low_batch.td3())?;
+                critic.add(losses.critic_loss);
+                q.add(losses.q_mean);
+                losses.actor_loss.into_iter().for_each(|l| actor.add(l));
+            }
+            self.rate.record_updates(owed);
+            report.low_updates = owed;
+            critic.push_to("low_critic_loss", &mut report.losses);
+            actor.push_to("low_actor_loss", &mut report.losses);
+            q.push_to("low_q_values", &mut report.losses);
+        }
+        let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
+        if high_owed > 0 && !self.high_replay.is_empty() {
+            for _ in 0..high_owed {
+                self.high_replay
+                    .sample_into(batch_size, &mut self.rng, &mut self.high_batch)
+                    .expect("the buffer is not empty");
+                let b = &self.high_batch;
+                let losses = self.high.update(&Td3Batch {
+                    obs: &b.obs,
+                    action: &b.action,
+                    reward: &b.reward,
+                    next_obs: &b.next_obs,
+                    done: &b.done,
+                })?;
+                critic.add(losses.critic_loss);
+                q.add(losses.q_mean);
+                losses.actor_loss.into_iter().for_each(|l| actor.add(l));
+            }
+            report.high_updates = high_owed;
+            critic.push_to("high_critic_loss", &mut report.losses);
+            actor.push_to("high_actor_loss", &mut report.losses);
+            q.push_to("high_q_values", &mut report.losses);
+        }
+
+        let representation_due = self
+            .episodes
+            .is_multiple_of(self.config.representation.update_every_episodes);
+        if representation_due && !self.store.is_empty() {
+            self.update_representation(&mut report)?;
+        }
+        let rnd_due = self
+            .episodes
+            .is_multiple_of(self.config.exploration.rnd_update_every_episodes);
+        if rnd_due && self.config.exploration.rnd && !self.store.is_empty() {
+            self.update_rnd(&mut report)?;
+        }
+        if report.changed_weights() {
+            self.version += 1;
+        }
+        Ok(report)
+    }
+
+    /// Line 18: `updates_per_round` steps on `L_repr` (eq. 10), then the counts follow phi_c.
+    fn update_representation(&mut self, report: &mut RoundReport) -> Result<(), AgentError> {
+        self.representation
+            .begin_round(&self.store, &mut self.rng)?;
+        let mut terms: [Mean; 5] = Default::default();
+        for _ in 0..self.config.representation.updates_per_round {
+            let Some(batch) = self.representation.sample_batch(&self.store, &mut self.rng) else {
+                break;
+            };
+            let losses = self.representation.update(&batch)?;
+            let values = [
+                losses.reconstruction,
+                losses.dynamics,
+                losses.nce,
+                losses.stability,
+                Some(losses.total),
+            ];
+            for (mean, value) in terms.iter_mut().zip(values) {
+                value.into_iter().for_each(|v| mean.add(v));
+            }
+        }
+        for (mean, key) in
+            terms
+                .iter()
+                .zip(["rec_loss", "dyn_loss", "nce_loss", "stb_loss", "repr_loss"])
+        {
+            mean.push_to(key, &mut report.losses);
+        }
+        let exploration = &self.config.exploration;
+        let (representation, store) = (&self.representation, &self.store);
+        self.counts
+            .refresh(exploration.count_staleness, exploration.count_decay, || {
+                representation.embed_visited(store)
+            });
+        report.representation_updated = true;
+        Ok(())
+    }
+
+    /// Line 21: `rnd_updates_per_round` steps on `L_rnd` (eq. 12) over stored states.
+    fn update_rnd(&mut self, report: &mut RoundReport) -> Result<(), AgentError> {
+        let mut mean = Mean::default();
+        let batch_size = self.config.representation.batch_size;
+        for _ in 0..self.config.exploration.rnd_updates_per_round {
+            let states = self.store.sample_transitions(batch_size, &mut self.rng);
+            let z = self
+                .representation
+                .encode_causal(&states.next_observations)?;
+            mean.add(self.rnd.update(&z)?);
+        }
+        mean.push_to("rnd_loss", &mut report.losses);
+        report.rnd_updated = true;
+        Ok(())
+    }
+
+    /// The weights and counts actors need, stamped with the current version.
+    pub fn bundle(&self) -> Result<Bundle, AgentError> {
+        Ok(Bundle {
+            version: self.version,
+            shapes: self.shapes.clone(),
+            low_actor: self.low.actor_bytes()?,
+            high_actor: self.high.actor_bytes()?,
+            causal_encoder: self.representation.causal_encoder_bytes()?,
+            rnd_predictor: self.rnd.predictor_bytes()?,
+            rnd_target: self.rnd.target_bytes()?,
+            counts: counts_to_wire(&self.counts.snapshot()),
+        })
+    }
+}
+
+/// The wire form of the visit counts (the actors' `counts_from_wire` is the inverse).
+fn counts_to_wire(snapshot: &csr_agent::counts::CountSnapshot) -> csr_protocol::CountSnapshot {
+    csr_protocol::CountSnapshot {
+        cell_size: snapshot.cell_size,
+        coords: snapshot
+            .cells
+            .iter()
+            .flat_map(|(cell, _)| cell.iter().copied())
+            .collect(),
+        counts: snapshot.cells.iter().map(|(_, n)| *n).collect(),
+    }
+}
+
+impl Trainer {
+    /// Every network's weights as `(file name, burnpack bytes)`, for a checkpoint.
+    pub fn network_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        let (encoders, dynamics) = self.representation.to_bytes()?;
+        Ok(vec![
+            (checkpoint_files::LOW_ACTOR, self.low.actor_bytes()?),
+            (checkpoint_files::LOW_CRITIC, self.low.critic_bytes()?),
+            (checkpoint_files::HIGH_ACTOR, self.high.actor_bytes()?),
+            (checkpoint_files::HIGH_CRITIC, self.high.critic_bytes()?),
+            (
+                checkpoint_files::CAUSAL_ENCODER,
+                self.representation.causal_encoder_bytes()?,
+            ),
+            (checkpoint_files::REPRESENTATION, encoders),
+            (checkpoint_files::DYNAMICS, dynamics),
+            (checkpoint_files::RND_PREDICTOR, self.rnd.predictor_bytes()?),
+            (checkpoint_files::RND_TARGET, self.rnd.target_bytes()?),
+        ])
+    }
+}
+
+/// File names of the networks in a checkpoint folder.
+pub mod checkpoint_files {
+    /// `pi_l`.
+    pub const LOW_ACTOR: &str = "low_actor.bpk";
+    /// The low level's twin critic.
+    pub const LOW_CRITIC: &str = "low_critic.bpk";
+    /// `pi_h`.
+    pub const HIGH_ACTOR: &str = "high_actor.bpk";
+    /// The high level's twin critic.
+    pub const HIGH_CRITIC: &str = "high_critic.bpk";
+    /// `phi_c` alone (what actors run).
+    pub const CAUSAL_ENCODER: &str = "causal_encoder.bpk";
+    /// `phi_c`, `phi_nc` and the decoder.
+    pub const REPRESENTATION: &str = "representation.bpk";
+    /// The latent dynamics model.
+    pub const DYNAMICS: &str = "dynamics.bpk";
+    /// `psi_pre`.
+    pub const RND_PREDICTOR: &str = "rnd_predictor.bpk";
+    /// `psi_tar`.
+    pub const RND_TARGET: &str = "rnd_target.bpk";
+}

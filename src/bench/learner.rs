@@ -1,0 +1,127 @@
+//! `csr bench learner`: TD3 updates per second on each compiled burn backend, policy inference
+//! latency, and the PyTorch reference (`../shared/bench/td3_update_torch.py --threads 1`) measured
+//! in the same run when `python3 -c 'import torch'` works.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use csr_agent::bench::{Td3BenchShape, policy_act_micros, td3_updates_per_sec};
+use csr_agent::device::Backend;
+
+use crate::CliError;
+
+/// Flags of `csr bench learner`.
+#[derive(Debug, Args)]
+pub struct LearnerBenchArgs {
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Timed TD3 updates per backend (after 20 warm-up updates).
+    #[arg(long, default_value_t = 300)]
+    updates: usize,
+    /// Timed single-observation policy calls per backend.
+    #[arg(long, default_value_t = 5000)]
+    acts: usize,
+    /// Python interpreter with torch for the reference number.
+    #[arg(long, default_value = "python3")]
+    python: PathBuf,
+    /// The PyTorch reference script.
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/td3_update_torch.py"))]
+    torch_script: PathBuf,
+}
+
+/// Runs `csr bench learner`.
+pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
+    if args.updates == 0 || args.acts == 0 {
+        return Err(CliError::Usage(anyhow!(
+            "--updates and --acts must be at least 1"
+        )));
+    }
+    let shape = Td3BenchShape::default();
+    let mut rows = Vec::new();
+    for &backend in Backend::ALL {
+        let updates = td3_updates_per_sec(backend, shape, args.updates);
+        let act_us = policy_act_micros(backend, shape, args.acts);
+        rows.push((backend, updates, act_us));
+    }
+    let torch = torch_updates_per_sec(&args)?;
+    let best = rows.iter().map(|r| r.1).fold(0.0, f64::max);
+    let ratio = torch.map(|t| best / t);
+    if args.json {
+        let backends: Vec<_> = rows
+            .iter()
+            .map(|(b, u, a)| {
+                serde_json::json!({"backend": b.name(), "td3_updates_per_sec": u, "policy_act_us": a})
+            })
+            .collect();
+        let report = serde_json::json!({
+            "shape": {"obs": shape.obs, "act": shape.act, "batch": shape.batch, "hidden": shape.hidden},
+            "backends": backends,
+            "representation_updates_per_sec": null,
+            "torch_td3_updates_per_sec": torch,
+            "ratio_best_burn_over_torch": ratio,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).context("cannot write JSON")?
+        );
+    } else {
+        println!(
+            "TD3 update, batch {} obs {} act {} hidden {}, one thread",
+            shape.batch, shape.obs, shape.act, shape.hidden
+        );
+        println!(
+            "{:<10} {:>12} {:>16}",
+            "backend", "updates/s", "policy act µs"
+        );
+        for (b, u, a) in &rows {
+            println!("{:<10} {:>12.1} {:>16.1}", b.name(), u, a);
+        }
+        match (torch, ratio) {
+            (Some(t), Some(r)) => {
+                println!("{:<10} {:>12.1}", "pytorch", t);
+                println!("best burn / pytorch: {r:.2}x");
+            }
+            _ => println!(
+                "pytorch: not measured ({} cannot import torch)",
+                args.python.display()
+            ),
+        }
+        println!("CSR representation updates/s: not measured (no representation module yet)");
+    }
+    Ok(())
+}
+
+/// The PyTorch script's updates per second, or `None` when the interpreter has no torch.
+fn torch_updates_per_sec(args: &LearnerBenchArgs) -> Result<Option<f64>, CliError> {
+    let has_torch = Command::new(&args.python)
+        .args(["-c", "import torch"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_torch {
+        return Ok(None);
+    }
+    let out = Command::new(&args.python)
+        .arg(&args.torch_script)
+        .args(["--threads", "1"])
+        .output()
+        .with_context(|| format!("cannot run {}", args.torch_script.display()))?;
+    if !out.status.success() {
+        return Err(CliError::Runtime(anyhow!(
+            "{} failed: {}",
+            args.torch_script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        )));
+    }
+    // `torch td3 updates/s: N (threads T, ...)`
+    let text = String::from_utf8_lossy(&out.stdout);
+    let number = text
+        .split("updates/s:")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .ok_or_else(|| anyhow!("unexpected output of the torch script: {text}"))?;
+    Ok(Some(number))
+}

@@ -1,0 +1,29 @@
+//! `csr bench ...`: benchmarks that print numbers (and JSON with `--json`).
+
+use clap::Subcommand;
+
+use crate::CliError;
+
+mod env;
+mod learner;
+mod transport;
+
+/// Which benchmark to run.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Environment steps/s beside raw mj_step/s on the same model, and their ratio.
+    Env(env::EnvBenchArgs),
+    /// Episode-chunk throughput and weights-broadcast latency over Zenoh on loopback.
+    Transport(transport::TransportBenchArgs),
+    /// TD3 updates per second (burn backends vs PyTorch) and policy inference latency.
+    Learner(learner::LearnerBenchArgs),
+}
+
+/// Runs one benchmark.
+pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
+    match cmd {
+        BenchCommand::Env(args) => env::run(args),
+        BenchCommand::Transport(args) => transport::run(args),
+        BenchCommand::Learner(args) => learner::run(args),
+    }
+}

@@ -1,0 +1,65 @@
+//! `csr learner`: the learner process of a run.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use csr_learner::{LearnerOptions, run};
+
+use crate::CliError;
+use crate::config_arg::{ConfigArg, load_config};
+
+/// Flags of `csr learner`.
+#[derive(Debug, Args)]
+pub struct LearnerArgs {
+    #[command(flatten)]
+    config: ConfigArg,
+    /// Zenoh endpoint to listen on (actors connect to it).
+    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Run id: the `csr/<run-id>/...` key space actors join.
+    #[arg(long, default_value = "main")]
+    run_id: String,
+    /// Run folder (metrics, checkpoint).
+    #[arg(long, default_value = "runs/main")]
+    run_dir: PathBuf,
+    /// Stop after this many environment steps (overrides `learner.total_env_steps`).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Seed of the run (overrides `learner.seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+/// Runs `csr learner`.
+pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
+    let mut config = load_config(&args.config)?;
+    if let Some(steps) = args.steps {
+        config.learner.total_env_steps = steps;
+    }
+    if let Some(seed) = args.seed {
+        config.learner.seed = seed;
+    }
+    let stop = crate::shutdown::stop_flag()?;
+    let options = LearnerOptions {
+        config,
+        run_id: args.run_id,
+        listen: args.listen,
+        connect: args.connect,
+        run_dir: args.run_dir,
+    };
+    let summary = run(&options, stop).map_err(|e| CliError::Runtime(e.into()))?;
+    eprintln!(
+        "learner: {} env steps, {} episodes, policy version {}, last eval success rate {}, checkpoint {}",
+        summary.env_steps,
+        summary.episodes,
+        summary.version,
+        summary
+            .last_eval_success_rate
+            .map_or_else(|| "-".to_string(), |r| format!("{r:.2}")),
+        summary.checkpoint.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! `csr`: the command-line entry point. Glue and flag definitions only; the work lives in the
+//! library crates (`csr-tasks`, `csr-agent`, `csr-protocol`, `csr-actor`, `csr-learner`).
+//!
+//! Exit codes: 0 success, 1 runtime failure, 2 bad input (flags, config files).
+
+mod actor;
+mod bench;
+mod config_arg;
+mod eval;
+mod learner;
+mod shutdown;
+mod tasks;
+mod train;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Hierarchical RL with Causal Subgoal Representations, trained by actors and a learner over Zenoh.
+#[derive(Debug, Parser)]
+#[command(name = "csr", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train CSR: a learner and N actor processes on this machine, over loopback.
+    Train(train::TrainArgs),
+    /// Run the learner of a run (actors connect to it).
+    Learner(learner::LearnerArgs),
+    /// Run one actor, connected to a learner.
+    Actor(actor::ActorArgs),
+    /// Evaluate a checkpoint with the paper's protocol (deterministic policy, fixed goal).
+    Eval(eval::EvalArgs),
+    /// List the tasks, render a maze layout, or write a task's MJCF.
+    Tasks(tasks::TasksArgs),
+    /// Benchmarks that print numbers (environment, learner, transport).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// An error that tells `main` which exit code to use.
+#[derive(Debug)]
+pub enum CliError {
+    /// Bad input from the user: flags, config files (exit code 2).
+    Usage(anyhow::Error),
+    /// Anything that went wrong while running (exit code 1).
+    Runtime(anyhow::Error),
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(err: anyhow::Error) -> Self {
+        CliError::Runtime(err)
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Train(args) => train::run(args),
+        Command::Learner(args) => learner::run_learner(args),
+        Command::Actor(args) => actor::run_actor(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Tasks(args) => tasks::run(args),
+        Command::Bench(cmd) => bench::run(cmd),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(CliError::Usage(err)) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(2)
+        }
+        Err(CliError::Runtime(err)) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(1)
+        }
+    }
+}

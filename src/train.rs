@@ -1,0 +1,126 @@
+//! `csr train`: the main job. Starts one learner and N actor processes of this same binary on
+//! this machine, connected over loopback TCP (no router, no multicast), and waits for them.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+
+use crate::CliError;
+use crate::config_arg::{ConfigArg, load_config};
+
+/// Flags of `csr train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    config: ConfigArg,
+    /// Number of actor processes.
+    #[arg(long, default_value_t = 2)]
+    actors: usize,
+    /// Stop after this many environment steps (all actors together); overrides
+    /// `learner.total_env_steps`.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Run folder (checkpoints, metrics, logs); default `runs/<task>-<unix time>`.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Seed of the run; overrides `learner.seed`.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+/// Runs `csr train`.
+pub fn run(args: TrainArgs) -> Result<(), CliError> {
+    let config = load_config(&args.config)?;
+    if args.actors == 0 {
+        return Err(CliError::Usage(anyhow!("--actors must be at least 1")));
+    }
+    let stamp = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let run_dir = args
+        .run_dir
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{stamp}", config.task.name)));
+    let run_id = format!("train-{stamp}-{}", std::process::id());
+    let endpoint = csr_protocol::free_loopback_endpoint().context("picking a loopback port")?;
+    let exe = std::env::current_exe().context("locating the csr binary")?;
+    eprintln!("run folder: {}", run_dir.display());
+
+    let mut learner = Command::new(&exe);
+    learner
+        .arg("learner")
+        .arg("--config")
+        .arg(&args.config.config)
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .args(["--run-id", &run_id, "--listen", &endpoint]);
+    if let Some(steps) = args.steps {
+        learner.args(["--steps", &steps.to_string()]);
+    }
+    if let Some(seed) = args.seed {
+        learner.args(["--seed", &seed.to_string()]);
+    }
+    let mut learner = learner.spawn().context("starting the learner")?;
+    let mut actors: Vec<Child> = Vec::with_capacity(args.actors);
+    for k in 0..args.actors {
+        let actor = Command::new(&exe)
+            .args(["actor", "--connect", &endpoint, "--run-id", &run_id])
+            .args(["--id", &format!("actor-{k}")])
+            // The learner reports progress; actors log warnings only unless asked otherwise.
+            .env(
+                "RUST_LOG",
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
+            )
+            .spawn()
+            .with_context(|| format!("starting actor {k}"));
+        match actor {
+            Ok(child) => actors.push(child),
+            Err(err) => {
+                stop_all(&mut learner, &mut actors);
+                return Err(err.into());
+            }
+        }
+    }
+
+    // Ctrl-C reaches every process of the foreground group: the learner checkpoints and tells
+    // the actors to stop; this process only waits for them.
+    let status = learner.wait().context("waiting for the learner")?;
+    for actor in &mut actors {
+        wait_or_kill(actor, Duration::from_secs(30));
+    }
+    if status.success() || interrupted(status) {
+        eprintln!("run folder: {}", run_dir.display());
+        Ok(())
+    } else {
+        Err(CliError::Runtime(anyhow!(
+            "the learner exited with {status}"
+        )))
+    }
+}
+
+/// Whether a child ended because of Ctrl-C (SIGINT) rather than an error.
+fn interrupted(status: ExitStatus) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    status.signal() == Some(2) || status.code() == Some(130)
+}
+
+fn wait_or_kill(child: &mut Child, grace: Duration) {
+    let deadline = std::time::Instant::now() + grace;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+fn stop_all(learner: &mut Child, actors: &mut [Child]) {
+    for child in actors.iter_mut().chain(std::iter::once(learner)) {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
