@@ -84,9 +84,22 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         }
     }
 
-    // Ctrl-C reaches every process of the foreground group: the learner checkpoints and tells
-    // the actors to stop; this process only waits for them.
-    let status = learner.wait().context("waiting for the learner")?;
+    // Ctrl-C in a terminal reaches every process of the foreground group; a SIGINT or SIGTERM
+    // sent to this process alone is passed on to the learner. Either way the learner
+    // checkpoints and tells the actors to stop; this process waits for them.
+    let stop = crate::shutdown::stop_flag()?;
+    let mut forwarded = false;
+    let status = loop {
+        if let Some(status) = learner.try_wait().context("waiting for the learner")? {
+            break status;
+        }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) && !forwarded {
+            // SAFETY: kill(2) on the pid of a child we have not yet reaped.
+            unsafe { libc::kill(learner.id() as libc::pid_t, libc::SIGINT) };
+            forwarded = true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
     for actor in &mut actors {
         wait_or_kill(actor, Duration::from_secs(30));
     }

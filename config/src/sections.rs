@@ -33,7 +33,8 @@ pub struct HierarchyConfig {
     /// Bound of the high-level action: each relative subgoal coordinate lies in
     /// [-subgoal_range, subgoal_range] of the causal space (Table II's distance limit d_g = 10).
     pub subgoal_range: f32,
-    /// HIRO-style off-policy correction of stored high-level actions (off in the paper).
+    /// HIRO-style off-policy correction of stored high-level actions (off in the paper; not
+    /// implemented yet, so `true` is refused on load).
     pub off_policy_correction: bool,
     /// Candidate subgoals tried by the off-policy correction.
     pub correction_candidates: usize,

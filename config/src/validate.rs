@@ -64,6 +64,12 @@ impl Config {
         }
 
         let h = &self.hierarchy;
+        if h.off_policy_correction {
+            return Err(fail(
+                "hierarchy.off_policy_correction",
+                "the HIRO-style correction is not implemented in this version; set it to false",
+            ));
+        }
         at_least_one("hierarchy.subgoal_interval", h.subgoal_interval as u64)?;
         positive("hierarchy.subgoal_range", h.subgoal_range.into())?;
         at_least_one(

@@ -104,6 +104,11 @@ fn impossible_values_name_their_key() {
             "representation.nce_temperature",
         ),
         ("discount = 0.99", "discount = nan", "td3.discount"),
+        (
+            "off_policy_correction = false",
+            "off_policy_correction = true",
+            "hierarchy.off_policy_correction",
+        ),
     ] {
         let text = antmaze_u_text().replace(from, to);
         assert_ne!(text, antmaze_u_text(), "{from} not in the file");

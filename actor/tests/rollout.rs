@@ -1,0 +1,177 @@
+//! One episode of the hierarchical agent on PointMaze-U, checked against Algorithm 1 and the
+//! chunk layout of the wire protocol.
+
+use csr_actor::policies::{Policies, policy_specs};
+use csr_actor::rollout::{EpisodeLabel, Mode, run_episode};
+use csr_agent::device::Backend;
+use csr_agent::representation::{CausalEncoder, Representation};
+use csr_agent::rnd::Rnd;
+use csr_agent::td3::Td3;
+use csr_config::Config;
+use csr_protocol::{Bundle, CountSnapshot, EpisodeChunk, WireMessage};
+use csr_tasks::{Task, TaskOptions};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+fn config() -> Config {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/pointmaze-u.toml");
+    let mut config = Config::load(path).unwrap();
+    config.td3.hidden = 32;
+    config
+}
+
+/// A bundle of freshly initialised networks, at `version` (0 means "act at random").
+fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
+    let shapes = csr_actor::shapes(config, task);
+    let (low, high) = policy_specs(config, &shapes);
+    let backend = Backend::default();
+    let low = Td3::new(low.obs_dim, low.bounds, &config.td3, backend, 1);
+    let high = Td3::new(high.obs_dim, high.bounds, &config.td3, backend, 2);
+    let representation = Representation::new(
+        &config.representation,
+        config.hierarchy.subgoal_interval,
+        shapes.obs_dim,
+        shapes.action_dim,
+        backend,
+        3,
+    );
+    let rnd = Rnd::new(&config.exploration, shapes.subgoal_dim, backend, 4);
+    Bundle {
+        version,
+        low_actor: low.actor_bytes().unwrap(),
+        high_actor: high.actor_bytes().unwrap(),
+        causal_encoder: representation.causal_encoder_bytes().unwrap(),
+        rnd_predictor: rnd.predictor_bytes().unwrap(),
+        rnd_target: rnd.target_bytes().unwrap(),
+        counts: CountSnapshot {
+            cell_size: 1.0,
+            coords: vec![],
+            counts: vec![],
+        },
+        shapes,
+    }
+}
+
+fn run(config: &Config, version: u64, mode: Mode, seed: u64) -> (Vec<EpisodeChunk>, f32, usize) {
+    let mut task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let bundle = bundle(config, &task, version);
+    let mut policies = Policies::from_bundle(config, &bundle).unwrap();
+    let mut chunks = Vec::new();
+    let label = EpisodeLabel {
+        actor_id: "actor-t".into(),
+        episode_id: 0,
+        seed,
+    };
+    let mut rng = StdRng::seed_from_u64(seed);
+    let outcome = run_episode(
+        &mut task,
+        &mut policies,
+        config,
+        mode,
+        label,
+        &[0.0, 8.0],
+        120,
+        &mut rng,
+        &mut |chunk| chunks.push(chunk),
+    )
+    .unwrap();
+    (chunks, outcome.external_return, outcome.steps)
+}
+
+#[test]
+fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
+    let config = config();
+    let (chunks, _, steps) = run(&config, 1, Mode::Train, 5);
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let shapes = csr_actor::shapes(&config, &task);
+    let encoder = CausalEncoder::from_bytes(
+        &config.representation,
+        shapes.obs_dim,
+        &bundle(&config, &task, 1).causal_encoder,
+        Backend::default(),
+    )
+    .unwrap();
+    let (obs_dim, k, h) = (
+        shapes.obs_dim,
+        shapes.subgoal_dim,
+        config.hierarchy.subgoal_interval,
+    );
+
+    assert_eq!(steps, 500, "an untrained policy does not reach (0, 8)");
+    assert_eq!(chunks.len(), 5, "500 steps in chunks of 120");
+    for (i, chunk) in chunks.iter().enumerate() {
+        chunk.validate(&shapes).unwrap();
+        assert_eq!(chunk.chunk_index as usize, i);
+        assert_eq!(chunk.first_step as usize, i * 120);
+        assert_eq!(chunk.last, i == chunks.len() - 1);
+        if let Some(next) = chunks.get(i + 1) {
+            // The next chunk starts from this chunk's final state.
+            assert_eq!(
+                &chunk.observations[chunk.steps() * obs_dim..],
+                &next.observations[..obs_dim]
+            );
+        }
+    }
+    assert!(chunks.last().unwrap().truncated);
+
+    let observations: Vec<f32> = chunks
+        .iter()
+        .enumerate()
+        .flat_map(|(i, c)| c.observations[if i == 0 { 0 } else { obs_dim }..].to_vec())
+        .collect();
+    let subgoals: Vec<f32> = chunks.iter().flat_map(|c| c.subgoals.clone()).collect();
+    let decisions: Vec<_> = chunks.iter().flat_map(|c| c.high_level.clone()).collect();
+    let z = encoder.encode_rows(&observations).unwrap();
+
+    // Line 6: the high level decides at t = 0 mod H, within the subgoal range.
+    assert_eq!(decisions.len(), 500 / h);
+    for (n, decision) in decisions.iter().enumerate() {
+        assert_eq!(decision.step as usize, n * h);
+        let t = decision.step as usize;
+        assert_eq!(&subgoals[t * k..(t + 1) * k], decision.action.as_slice());
+        let range = config.hierarchy.subgoal_range;
+        assert!(decision.action.iter().all(|a| a.abs() <= range));
+    }
+    // Line 10: sg_t = sg_{t-1} + phi_c(s_{t-1}) - phi_c(s_t) between decisions.
+    for t in 1..steps {
+        if t % h == 0 {
+            continue;
+        }
+        for d in 0..k {
+            let expected = subgoals[(t - 1) * k + d] + z[(t - 1) * k + d] - z[t * k + d];
+            let found = subgoals[t * k + d];
+            assert!(
+                (expected - found).abs() < 1e-4,
+                "t {t}: {found} != {expected}"
+            );
+        }
+    }
+    // Line 13: intrinsic rewards are within [0, r_max].
+    let r_max = config.exploration.intrinsic_reward_max;
+    assert!(
+        chunks
+            .iter()
+            .flat_map(|c| &c.intrinsic_rewards)
+            .all(|r| (0.0..=r_max).contains(r))
+    );
+}
+
+#[test]
+fn evaluation_episodes_publish_nothing() {
+    let (chunks, _, steps) = run(&config(), 1, Mode::Eval, 3);
+    assert!(chunks.is_empty());
+    assert_eq!(steps, 500);
+}
+
+#[test]
+fn version_zero_acts_at_random_for_the_warm_up() {
+    let config = config();
+    let (a, _, _) = run(&config, 0, Mode::Train, 1);
+    let (b, _, _) = run(&config, 0, Mode::Train, 2);
+    assert_ne!(
+        a[0].actions, b[0].actions,
+        "random actions depend on the seed"
+    );
+    let (c, _, _) = run(&config, 0, Mode::Train, 1);
+    assert_eq!(a[0].actions, c[0].actions, "and only on the seed");
+}

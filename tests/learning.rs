@@ -1,0 +1,39 @@
+//! The learning test of issue 4: `csr train` on PointMaze-U with two actors reaches an
+//! evaluation success rate of at least 0.8. It trains for a long time on two cores, so it is
+//! ignored by default; run it with
+//!
+//! ```sh
+//! cargo test --release --test learning -- --ignored --nocapture
+//! ```
+
+use std::path::PathBuf;
+use std::process::Command;
+
+#[test]
+#[ignore = "trains for a long time; see the module docs"]
+fn csr_train_learns_pointmaze_u() {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let run_dir = repo.join("target/test-runs/learning");
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let status = Command::new(env!("CARGO_BIN_EXE_csr"))
+        .current_dir(&repo)
+        .args([
+            "train",
+            "--config",
+            "configs/pointmaze-u.toml",
+            "--actors",
+            "2",
+        ])
+        .args(["--seed", "0", "--steps", "300000", "--run-dir"])
+        .arg(&run_dir)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let csv = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let best = csv
+        .lines()
+        .filter(|line| line.contains(",eval/success_rate,"))
+        .filter_map(|line| line.rsplit(',').next()?.parse::<f64>().ok())
+        .fold(0.0, f64::max);
+    assert!(best >= 0.8, "best evaluation success rate {best} < 0.8");
+}
