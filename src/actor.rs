@@ -4,6 +4,7 @@ use std::time::Duration;
 
 use clap::Args;
 use csr_actor::{ActorOptions, run};
+use csr_protocol::RunAddress;
 
 use crate::CliError;
 
@@ -36,12 +37,14 @@ pub fn run_actor(args: ActorArgs) -> Result<(), CliError> {
     }
     let stop = crate::shutdown::stop_flag()?;
     let options = ActorOptions {
-        run_id: args.run_id,
+        address: RunAddress {
+            run_id: args.run_id,
+            listen: Vec::new(),
+            connect: args.connect,
+        },
         actor_id: args
             .id
             .unwrap_or_else(|| format!("actor-{}", std::process::id())),
-        connect: args.connect,
-        listen: Vec::new(),
         chunk_steps: args.chunk_steps,
         join_timeout: Duration::from_secs(args.join_timeout),
     };

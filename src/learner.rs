@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use csr_learner::{LearnerOptions, run};
+use csr_protocol::RunAddress;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
@@ -45,9 +46,11 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
     let stop = crate::shutdown::stop_flag()?;
     let options = LearnerOptions {
         config,
-        run_id: args.run_id,
-        listen: args.listen,
-        connect: args.connect,
+        address: RunAddress {
+            run_id: args.run_id,
+            listen: args.listen,
+            connect: args.connect,
+        },
         run_dir: args.run_dir,
     };
     let summary = run(&options, stop).map_err(|e| CliError::Runtime(e.into()))?;

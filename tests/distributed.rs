@@ -37,7 +37,7 @@ fn small_config(dir: &Path) -> PathBuf {
             "rnd_update_every_episodes = 2",
         ),
         ("rnd_updates_per_round = 50", "rnd_updates_per_round = 5"),
-        ("eval_every_steps = 50000", "eval_every_steps = 1500"),
+        ("eval_every_steps = 10000", "eval_every_steps = 1500"),
         ("eval_episodes = 10", "eval_episodes = 2"),
     ];
     let mut small = text.clone();

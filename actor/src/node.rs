@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use csr_config::Config;
 use csr_protocol::{
     ActorStats, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult,
-    Hello, Keys, Node, PROTOCOL_VERSION, Publisher, RunInfo, Subscriber,
+    Hello, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo, Subscriber,
 };
 use csr_tasks::{Task, TaskOptions};
 use rand::rngs::StdRng;
@@ -21,14 +21,10 @@ use crate::rollout::{EpisodeLabel, Mode, run_episode};
 /// How an actor joins a run.
 #[derive(Debug, Clone)]
 pub struct ActorOptions {
-    /// The run to join (`csr/<run_id>/...`).
-    pub run_id: String,
+    /// The run to join and the learner's endpoints (`connect`).
+    pub address: RunAddress,
     /// This actor's id, unique in the run.
     pub actor_id: String,
-    /// Zenoh endpoints to connect to (the learner's), e.g. `tcp/127.0.0.1:7447`.
-    pub connect: Vec<String>,
-    /// Zenoh endpoints to listen on (usually none).
-    pub listen: Vec<String>,
     /// Steps per published chunk (long episodes travel in pieces).
     pub chunk_steps: usize,
     /// How long to wait for the learner when joining.
@@ -72,13 +68,9 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         .worker_threads(1)
         .enable_all()
         .build()?;
-    let keys = Keys::new(&options.run_id)?;
     let codec = Codec::default();
-    let session = runtime.block_on(csr_protocol::open(csr_protocol::peer_config(
-        &options.listen,
-        &options.connect,
-    )?))?;
-    tracing::info!(run = %options.run_id, actor = %options.actor_id, "joining");
+    let (session, keys) = runtime.block_on(options.address.open())?;
+    tracing::info!(run = %options.address.run_id, actor = %options.actor_id, "joining");
     let info: RunInfo = runtime.block_on(csr_protocol::fetch_run_info(
         &session,
         &keys,

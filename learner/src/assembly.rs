@@ -8,41 +8,11 @@
 
 use std::collections::HashMap;
 
-use csr_protocol::{EpisodeChunk, HighLevelDecision};
+use csr_protocol::EpisodeChunk;
 
-/// One whole episode of one actor, flattened row-major like the chunks it came from.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Episode {
-    /// The actor that ran it.
-    pub actor_id: String,
-    /// The policy version of its first chunk.
-    pub policy_version: u64,
-    /// The episode goal `g`.
-    pub goal: Vec<f32>,
-    /// `(T + 1) * obs_dim` numbers: `s_0 ..= s_T`.
-    pub observations: Vec<f32>,
-    /// `T * action_dim` numbers.
-    pub actions: Vec<f32>,
-    /// `T` external rewards.
-    pub rewards: Vec<f32>,
-    /// `T` intrinsic rewards (Eq. 11).
-    pub intrinsic_rewards: Vec<f32>,
-    /// `T * subgoal_dim` numbers: `sg_t` as the low level saw it.
-    pub subgoals: Vec<f32>,
-    /// The high-level decisions, in step order.
-    pub high_level: Vec<HighLevelDecision>,
-    /// Whether the goal was reached.
-    pub success: bool,
-    /// Whether the episode ended in a terminal state (success) rather than at its time limit.
-    pub terminated: bool,
-}
-
-impl Episode {
-    /// Number of steps `T`.
-    pub fn steps(&self) -> usize {
-        self.rewards.len()
-    }
-}
+/// One whole episode of one actor: the [`EpisodeChunk`] that spans it (`chunk_index` 0,
+/// `first_step` 0, `last`), with the policy version and seed of its first chunk.
+pub type Episode = EpisodeChunk;
 
 /// What [`EpisodeAssembler::push`] made of a chunk.
 #[derive(Debug, PartialEq)]
@@ -77,18 +47,19 @@ impl EpisodeAssembler {
 
     /// Adds a validated chunk (see `csr_protocol::WireMessage::validate`).
     pub fn push(&mut self, chunk: EpisodeChunk) -> Assembled {
+        let (actor_id, last) = (chunk.actor_id.clone(), chunk.last);
         let mut dropped_steps = 0;
-        let continues = match self.partial.get(&chunk.actor_id) {
+        let continues = match self.partial.get(&actor_id) {
             Some((episode_id, next, _)) => {
                 *episode_id == chunk.episode_id && *next == chunk.chunk_index
             }
             None => false,
         };
-        if !continues && let Some((_, _, episode)) = self.partial.remove(&chunk.actor_id) {
+        if !continues && let Some((_, _, episode)) = self.partial.remove(&actor_id) {
             dropped_steps = episode.steps();
         }
         if continues {
-            let (_, next, episode) = self.partial.get_mut(&chunk.actor_id).expect("checked");
+            let (_, next, episode) = self.partial.get_mut(&actor_id).expect("checked");
             *next += 1;
             // The chunk repeats the previous chunk's final state as its first.
             episode
@@ -102,30 +73,18 @@ impl EpisodeAssembler {
             episode.subgoals.extend_from_slice(&chunk.subgoals);
             episode.high_level.extend(chunk.high_level);
             episode.success |= chunk.success;
-            episode.terminated = chunk.terminated;
+            (episode.last, episode.terminated, episode.truncated) =
+                (chunk.last, chunk.terminated, chunk.truncated);
         } else if chunk.chunk_index == 0 {
-            let episode = Episode {
-                actor_id: chunk.actor_id.clone(),
-                policy_version: chunk.policy_version,
-                goal: chunk.goal,
-                observations: chunk.observations,
-                actions: chunk.actions,
-                rewards: chunk.rewards,
-                intrinsic_rewards: chunk.intrinsic_rewards,
-                subgoals: chunk.subgoals,
-                high_level: chunk.high_level,
-                success: chunk.success,
-                terminated: chunk.terminated,
-            };
             self.partial
-                .insert(chunk.actor_id.clone(), (chunk.episode_id, 1, episode));
+                .insert(actor_id.clone(), (chunk.episode_id, 1, chunk));
         } else {
             return Assembled::Gap {
                 dropped_steps: dropped_steps + chunk.rewards.len(),
             };
         }
-        if chunk.last {
-            let (_, _, episode) = self.partial.remove(&chunk.actor_id).expect("just stored");
+        if last {
+            let (_, _, episode) = self.partial.remove(&actor_id).expect("just stored");
             return Assembled::Episode(Box::new(episode));
         }
         if dropped_steps > 0 {

@@ -10,10 +10,11 @@ use std::time::{Duration, Instant};
 
 use csr_config::Config;
 use csr_protocol::{
-    ActorStats, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult, Keys, Node,
-    Presence, RunInfo, Shapes,
+    ActorStats, AliveWatcher, BundleServer, Codec, Control, Credit, EpisodeChunk, EvalRequest,
+    EvalResult, Node, Presence, Publisher, RunAddress, RunInfo, Shapes, Subscriber,
 };
 use csr_tasks::TaskOptions;
+use zenoh::query::Queryable;
 
 use crate::assembly::{Assembled, EpisodeAssembler};
 use crate::checkpoint;
@@ -30,12 +31,8 @@ const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
 pub struct LearnerOptions {
     /// The validated run configuration.
     pub config: Config,
-    /// The run id (`csr/<run_id>/...`).
-    pub run_id: String,
-    /// Zenoh endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
-    pub listen: Vec<String>,
-    /// Zenoh endpoints to connect to (usually none).
-    pub connect: Vec<String>,
+    /// The run id and the endpoints to listen on (actors connect to them).
+    pub address: RunAddress,
     /// Run folder: metrics, checkpoint.
     pub run_dir: PathBuf,
 }
@@ -93,76 +90,142 @@ pub fn run_shapes(config: &Config) -> Result<Shapes, LearnerError> {
     })
 }
 
+/// The Zenoh side of the learner: what it serves, publishes and receives.
+struct Channels {
+    node: Node,
+    _run_info: Queryable<()>,
+    bundles: BundleServer,
+    episodes: Subscriber<EpisodeChunk>,
+    stats: Subscriber<ActorStats>,
+    eval_results: Subscriber<EvalResult>,
+    alive: AliveWatcher,
+    eval_requests: Publisher<EvalRequest>,
+    control: Publisher<Control>,
+    credits: HashMap<String, Publisher<Credit>>,
+}
+
+/// The learner process's state between messages.
+struct Learner<'a> {
+    config: &'a Config,
+    runtime: tokio::runtime::Runtime,
+    channels: Channels,
+    trainer: Trainer,
+    metrics: Metrics,
+    progress: Progress,
+    assembler: EpisodeAssembler,
+    actors: HashMap<String, KnownActor>,
+    pending_eval: Option<PendingEval>,
+    next_eval: u64,
+    eval_ids: u64,
+    last_eval_success_rate: Option<f64>,
+    next_checkpoint: u64,
+    credits_due: bool,
+    last_credit: Instant,
+    dropped_steps: u64,
+    started: Instant,
+    updates_since: (Instant, u64),
+}
+
 /// Runs the learner until `learner.total_env_steps` (if set) or until `stop` is set; then
 /// checkpoints and tells the actors to stop.
 pub fn run(
     options: &LearnerOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<LearnerSummary, LearnerError> {
-    let config = &options.config;
-    let shapes = run_shapes(config)?;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()?;
-    let keys = Keys::new(&options.run_id)?;
-    let codec = Codec::default();
-    let session = runtime.block_on(csr_protocol::open(csr_protocol::peer_config(
-        &options.listen,
-        &options.connect,
-    )?))?;
-    let node = Node::new(session, keys.clone(), codec, shapes.clone());
-    let info = RunInfo {
-        protocol_version: csr_protocol::PROTOCOL_VERSION,
-        config_toml: config.to_toml_string(),
-        shapes: shapes.clone(),
-    };
-    let (_run_info, mut bundles, episodes, stats, eval_results, alive) =
-        runtime.block_on(async {
-            Ok::<_, LearnerError>((
-                node.serve_run_info(&info).await?,
-                node.serve_bundles().await?,
-                node.subscribe::<EpisodeChunk>(keys.episodes_all()).await?,
-                node.subscribe::<ActorStats>(keys.stats_all()).await?,
-                node.subscribe::<EvalResult>(keys.eval_result_all()).await?,
-                node.watch_alive().await?,
-            ))
-        })?;
-    let eval_requests = runtime.block_on(node.publisher::<EvalRequest>(keys.eval_request()))?;
-    let control = runtime.block_on(node.publisher::<Control>(keys.control()))?;
-    let mut credits = HashMap::new();
-
-    let mut trainer = Trainer::new(config, shapes.clone())?;
-    let mut metrics = Metrics::create(&options.run_dir)?;
-    let mut progress = Progress::new(config.learner.total_env_steps);
-    runtime.block_on(bundles.publish(&trainer.bundle()?))?;
-    tracing::info!(run = %options.run_id, listen = ?options.listen, task = %config.task.name, "learner ready");
-
-    let mut assembler = EpisodeAssembler::new(shapes.obs_dim);
-    let mut actors: HashMap<String, KnownActor> = HashMap::new();
-    let mut pending_eval: Option<PendingEval> = None;
-    let mut next_eval = config.learner.eval_every_steps;
-    let mut next_checkpoint = config.learner.checkpoint_every_steps;
-    let mut eval_ids = 0u64;
-    let mut last_eval_success_rate = None;
-    let mut last_credit = Instant::now() - Duration::from_secs(1);
-    let mut dropped_steps = 0u64;
-    let started = Instant::now();
-    let mut updates_since = (Instant::now(), 0u64);
-    let total = config.learner.total_env_steps;
-
+    let mut learner = Learner::start(options)?;
+    let total = options.config.learner.total_env_steps;
     loop {
-        let reached_total = total > 0 && trainer.env_steps() >= total;
-        if stop.load(Ordering::Relaxed) || (reached_total && pending_eval.is_none()) {
+        let reached_total = total > 0 && learner.trainer.env_steps() >= total;
+        if stop.load(Ordering::Relaxed) || (reached_total && learner.pending_eval.is_none()) {
             break;
         }
-        // Actors joining (their hello came with the bundle query) and leaving.
-        while let Some(hello) = bundles.try_hello() {
-            let known = actors.entry(hello.actor_id.clone()).or_insert(KnownActor {
+        learner.admit_actors();
+        learner.follow_presence()?;
+        learner.receive_episodes()?;
+        learner.grant_credits()?;
+        learner.record_actor_stats()?;
+        learner.evaluate()?;
+        if learner.trainer.env_steps() >= learner.next_checkpoint {
+            checkpoint::save(&learner.trainer, &options.run_dir)?;
+            let every = learner.config.learner.checkpoint_every_steps;
+            while learner.next_checkpoint <= learner.trainer.env_steps() {
+                learner.next_checkpoint += every;
+            }
+        }
+    }
+    learner.finish(&options.run_dir)
+}
+
+impl<'a> Learner<'a> {
+    /// Opens the session, declares everything, builds the trainer and broadcasts version 0.
+    fn start(options: &'a LearnerOptions) -> Result<Self, LearnerError> {
+        let config = &options.config;
+        let shapes = run_shapes(config)?;
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()?;
+        let (session, keys) = runtime.block_on(options.address.open())?;
+        let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
+        let info = RunInfo {
+            protocol_version: csr_protocol::PROTOCOL_VERSION,
+            config_toml: config.to_toml_string(),
+            shapes: shapes.clone(),
+        };
+        let channels = runtime.block_on(async {
+            Ok::<_, LearnerError>(Channels {
+                _run_info: node.serve_run_info(&info).await?,
+                bundles: node.serve_bundles().await?,
+                episodes: node.subscribe(keys.episodes_all()).await?,
+                stats: node.subscribe(keys.stats_all()).await?,
+                eval_results: node.subscribe(keys.eval_result_all()).await?,
+                alive: node.watch_alive().await?,
+                eval_requests: node.publisher(keys.eval_request()).await?,
+                control: node.publisher(keys.control()).await?,
+                credits: HashMap::new(),
+                node,
+            })
+        })?;
+        let trainer = Trainer::new(config, shapes.clone())?;
+        runtime.block_on(channels.bundles.publish(&trainer.bundle()?))?;
+        tracing::info!(
+            run = %options.address.run_id,
+            listen = ?options.address.listen,
+            task = %config.task.name,
+            "learner ready"
+        );
+        Ok(Self {
+            config,
+            runtime,
+            channels,
+            trainer,
+            metrics: Metrics::create(&options.run_dir)?,
+            progress: Progress::new(config.learner.total_env_steps),
+            assembler: EpisodeAssembler::new(shapes.obs_dim),
+            actors: HashMap::new(),
+            pending_eval: None,
+            next_eval: config.learner.eval_every_steps,
+            eval_ids: 0,
+            last_eval_success_rate: None,
+            next_checkpoint: config.learner.checkpoint_every_steps,
+            credits_due: true,
+            last_credit: Instant::now(),
+            dropped_steps: 0,
+            started: Instant::now(),
+            updates_since: (Instant::now(), 0),
+        })
+    }
+
+    /// Actors that asked for the bundle (their hello rides on the query); a new instance of a
+    /// known id is a restart: its old partial episode is dropped.
+    fn admit_actors(&mut self) {
+        while let Some(hello) = self.channels.bundles.try_hello() {
+            let fresh = KnownActor {
                 instance: hello.instance,
                 received_steps: 0,
                 last_lag: 0,
-            });
+            };
+            let known = self.actors.entry(hello.actor_id.clone()).or_insert(fresh);
             if known.instance != hello.instance {
                 tracing::info!(actor = %hello.actor_id, "actor restarted");
                 *known = KnownActor {
@@ -170,11 +233,17 @@ pub fn run(
                     received_steps: 0,
                     last_lag: 0,
                 };
-                dropped_steps += assembler.forget(&hello.actor_id) as u64;
+                self.dropped_steps += self.assembler.forget(&hello.actor_id) as u64;
             }
-            last_credit = Instant::now() - Duration::from_secs(1);
+            self.credits_due = true;
         }
-        while let Some(change) = runtime.block_on(async {
+    }
+
+    /// Liveliness: an actor that leaves loses its partial episode, its credit and its place in
+    /// a pending evaluation; the others go on.
+    fn follow_presence(&mut self) -> Result<(), LearnerError> {
+        let alive = &self.channels.alive;
+        while let Some(change) = self.runtime.block_on(async {
             tokio::time::timeout(Duration::ZERO, alive.recv())
                 .await
                 .ok()
@@ -183,204 +252,227 @@ pub fn run(
                 Presence::Joined(id) => tracing::info!(actor = %id, "actor alive"),
                 Presence::Left(id) => {
                     tracing::warn!(actor = %id, "actor left");
-                    dropped_steps += assembler.forget(&id) as u64;
-                    actors.remove(&id);
-                    credits.remove(&id);
-                    if let Some(eval) = pending_eval.as_mut() {
+                    self.dropped_steps += self.assembler.forget(&id) as u64;
+                    self.actors.remove(&id);
+                    self.channels.credits.remove(&id);
+                    if let Some(eval) = self.pending_eval.as_mut() {
                         eval.waiting.remove(&id);
                     }
                 }
             }
         }
+        Ok(())
+    }
 
-        // Episodes: wait a little for the next chunk.
-        let chunk = runtime.block_on(async {
+    /// Waits a little for the next chunk; a whole episode is ingested and followed by the
+    /// updates of Algorithm 1, lines 16-22, and a new bundle.
+    fn receive_episodes(&mut self) -> Result<(), LearnerError> {
+        let episodes = &self.channels.episodes;
+        let chunk = self.runtime.block_on(async {
             tokio::time::timeout(Duration::from_millis(20), episodes.recv())
                 .await
                 .ok()
         });
-        if let Some(chunk) = chunk {
-            let chunk = chunk?;
-            let lag = trainer.version().saturating_sub(chunk.policy_version);
-            if let Some(actor) = actors.get_mut(&chunk.actor_id) {
-                actor.received_steps += chunk.steps() as u64;
-                actor.last_lag = lag;
-            }
-            match assembler.push(chunk) {
-                Assembled::Pending => {}
-                Assembled::Gap { dropped_steps: n } => dropped_steps += n as u64,
-                Assembled::Episode(episode) => {
-                    trainer.ingest(&episode)?;
-                    let step = trainer.env_steps();
-                    metrics.scalar(
-                        keys::EPISODIC_RETURN,
-                        step,
-                        episode.rewards.iter().sum::<f32>().into(),
-                    )?;
-                    metrics.scalar(keys::EPISODIC_LENGTH, step, episode.steps() as f64)?;
-                    metrics.scalar(
-                        keys::SUCCESS_RATE,
-                        step,
-                        f64::from(u8::from(episode.success)),
-                    )?;
-                    metrics.scalar(
-                        keys::INTRINSIC_REWARD,
-                        step,
-                        episode.intrinsic_rewards.iter().sum::<f32>().into(),
-                    )?;
-                    // Algorithm 1, lines 16-22, then the new weights go out.
-                    let report = trainer.train_round()?;
-                    for (term, value) in &report.losses {
-                        metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
-                    }
-                    updates_since.1 += report.low_updates + report.high_updates;
-                    if report.changed_weights() {
-                        runtime.block_on(bundles.publish(&trainer.bundle()?))?;
-                    }
-                    record_round(
-                        &mut metrics,
-                        &trainer,
-                        &actors,
-                        dropped_steps,
-                        node.rejections().total(),
-                        started,
-                        &mut updates_since,
-                    )?;
-                    progress.set_env_steps(step);
-                    last_credit = Instant::now() - Duration::from_secs(1);
-                }
-            }
+        let Some(chunk) = chunk.transpose()? else {
+            return Ok(());
+        };
+        let lag = self.trainer.version().saturating_sub(chunk.policy_version);
+        if let Some(actor) = self.actors.get_mut(&chunk.actor_id) {
+            actor.received_steps += chunk.steps() as u64;
+            actor.last_lag = lag;
         }
-
-        // Credits: each actor may take its received steps plus an equal share of what the rate
-        // limiter allows (republished often, since only the newest counts).
-        if last_credit.elapsed() >= Duration::from_millis(200) && !actors.is_empty() {
-            let share = trainer.rate().env_steps_allowed() / actors.len() as u64;
-            for (id, actor) in &actors {
-                if !credits.contains_key(id) {
-                    let publisher = runtime.block_on(node.publisher::<Credit>(keys.credit(id)?))?;
-                    credits.insert(id.clone(), publisher);
-                }
-                let credit = Credit {
-                    actor_id: id.clone(),
-                    instance: actor.instance,
-                    allowed_env_steps: actor.received_steps.saturating_add(share),
-                };
-                runtime.block_on(credits[id].put(&credit))?;
+        let episode = match self.assembler.push(chunk) {
+            Assembled::Pending => return Ok(()),
+            Assembled::Gap { dropped_steps } => {
+                self.dropped_steps += dropped_steps as u64;
+                return Ok(());
             }
-            last_credit = Instant::now();
-        }
+            Assembled::Episode(episode) => episode,
+        };
+        self.trainer.ingest(&episode)?;
+        let step = self.trainer.env_steps();
+        let sum = |values: &[f32]| f64::from(values.iter().sum::<f32>());
+        let metrics = &mut self.metrics;
+        metrics.scalar(keys::EPISODIC_RETURN, step, sum(&episode.rewards))?;
+        metrics.scalar(keys::EPISODIC_LENGTH, step, episode.steps() as f64)?;
+        metrics.scalar(
+            keys::SUCCESS_RATE,
+            step,
+            f64::from(u8::from(episode.success)),
+        )?;
+        metrics.scalar(
+            keys::INTRINSIC_REWARD,
+            step,
+            sum(&episode.intrinsic_rewards),
+        )?;
 
-        while let Some(stat) = stats.try_recv()? {
-            let step = trainer.env_steps();
+        let report = self.trainer.train_round()?;
+        for (term, value) in &report.losses {
+            metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
+        }
+        self.updates_since.1 += report.low_updates + report.high_updates;
+        if report.changed_weights() {
+            let bundle = self.trainer.bundle()?;
+            self.runtime
+                .block_on(self.channels.bundles.publish(&bundle))?;
+        }
+        record_round(
+            &mut self.metrics,
+            &self.trainer,
+            &self.actors,
+            self.dropped_steps,
+            self.channels.node.rejections().total(),
+            self.started,
+            &mut self.updates_since,
+        )?;
+        self.progress.set_env_steps(step);
+        self.credits_due = true;
+        Ok(())
+    }
+
+    /// Credits: each actor may take its received steps plus an equal share of what the rate
+    /// limiter allows; republished often, since only the newest counts.
+    fn grant_credits(&mut self) -> Result<(), LearnerError> {
+        let due = self.credits_due || self.last_credit.elapsed() >= Duration::from_millis(200);
+        if !due || self.actors.is_empty() {
+            return Ok(());
+        }
+        let share = self.trainer.rate().env_steps_allowed() / self.actors.len() as u64;
+        for (id, actor) in &self.actors {
+            if !self.channels.credits.contains_key(id) {
+                let key = self.channels.node.keys().credit(id)?;
+                let publisher = self.runtime.block_on(self.channels.node.publisher(key))?;
+                self.channels.credits.insert(id.clone(), publisher);
+            }
+            let credit = Credit {
+                actor_id: id.clone(),
+                instance: actor.instance,
+                allowed_env_steps: actor.received_steps.saturating_add(share),
+            };
+            self.runtime
+                .block_on(self.channels.credits[id].put(&credit))?;
+        }
+        self.credits_due = false;
+        self.last_credit = Instant::now();
+        Ok(())
+    }
+
+    /// Each actor's stats, as `actor/<id>/...` metrics.
+    fn record_actor_stats(&mut self) -> Result<(), LearnerError> {
+        while let Some(stat) = self.channels.stats.try_recv()? {
+            let step = self.trainer.env_steps();
             let actor = &stat.actor_id;
-            metrics.scalar(
-                &keys::actor_steps_per_second(actor),
-                step,
-                f64::from(stat.steps_per_second),
-            )?;
-            metrics.scalar(
-                &keys::actor_metric(actor, "env_steps"),
-                step,
-                stat.env_steps as f64,
-            )?;
-            metrics.scalar(
-                &keys::actor_metric(actor, "policy_version"),
-                step,
-                stat.policy_version as f64,
-            )?;
+            let metrics = &mut self.metrics;
+            let sps = f64::from(stat.steps_per_second);
+            metrics.scalar(&keys::actor_steps_per_second(actor), step, sps)?;
+            let env_steps = stat.env_steps as f64;
+            metrics.scalar(&keys::actor_metric(actor, "env_steps"), step, env_steps)?;
+            let version = stat.policy_version as f64;
+            metrics.scalar(&keys::actor_metric(actor, "policy_version"), step, version)?;
+            let throttled = stat.throttled_seconds;
             metrics.scalar(
                 &keys::actor_metric(actor, "throttled_seconds"),
                 step,
-                stat.throttled_seconds,
+                throttled,
             )?;
             metrics.flush()?;
         }
+        Ok(())
+    }
 
-        // Evaluation every `eval_every_steps` (section V-B): split over the live actors.
-        if pending_eval.is_none() && trainer.env_steps() >= next_eval && !actors.is_empty() {
-            eval_ids += 1;
-            let per_actor = config.learner.eval_episodes.div_ceil(actors.len()) as u32;
-            runtime.block_on(eval_requests.put(&EvalRequest {
-                id: eval_ids,
-                policy_version: trainer.version(),
+    /// Evaluation every `eval_every_steps` (section V-B), split over the live actors; recorded
+    /// when every asked actor has answered (or left), or after [`EVAL_TIMEOUT`].
+    fn evaluate(&mut self) -> Result<(), LearnerError> {
+        let learner = &self.config.learner;
+        let step = self.trainer.env_steps();
+        if self.pending_eval.is_none() && step >= self.next_eval && !self.actors.is_empty() {
+            self.eval_ids += 1;
+            let per_actor = learner.eval_episodes.div_ceil(self.actors.len()) as u32;
+            let request = EvalRequest {
+                id: self.eval_ids,
+                policy_version: self.trainer.version(),
                 episodes: per_actor,
                 goal: None,
-            }))?;
-            pending_eval = Some(PendingEval {
-                id: eval_ids,
-                env_step: trainer.env_steps(),
-                waiting: actors.keys().cloned().collect(),
+            };
+            self.runtime
+                .block_on(self.channels.eval_requests.put(&request))?;
+            self.pending_eval = Some(PendingEval {
+                id: self.eval_ids,
+                env_step: step,
+                waiting: self.actors.keys().cloned().collect(),
                 successes: 0,
                 episodes: 0,
                 returns: Vec::new(),
                 asked: Instant::now(),
             });
-            while next_eval <= trainer.env_steps() {
-                next_eval += config.learner.eval_every_steps;
+            while self.next_eval <= step {
+                self.next_eval += learner.eval_every_steps;
             }
         }
-        while let Some(result) = eval_results.try_recv()? {
-            if let Some(eval) = pending_eval.as_mut().filter(|e| e.id == result.request_id) {
+        while let Some(result) = self.channels.eval_results.try_recv()? {
+            let pending = self.pending_eval.as_mut();
+            if let Some(eval) = pending.filter(|e| e.id == result.request_id) {
                 eval.waiting.remove(&result.actor_id);
                 eval.successes += result.successes;
                 eval.episodes += result.episodes;
                 eval.returns.extend(result.returns);
             }
         }
-        if let Some(eval) = &pending_eval {
-            let answered = eval.waiting.is_empty() && eval.episodes > 0;
-            let expired = eval.asked.elapsed() > EVAL_TIMEOUT;
-            if answered || (expired && eval.episodes > 0) {
-                let rate = f64::from(eval.successes) / f64::from(eval.episodes);
-                let mean_return = eval.returns.iter().sum::<f32>() / eval.returns.len() as f32;
-                metrics.scalar(keys::EVAL_SUCCESS_RATE, eval.env_step, rate)?;
-                metrics.scalar(
-                    keys::EVAL_EPISODIC_RETURN,
-                    eval.env_step,
-                    mean_return.into(),
-                )?;
-                metrics.flush()?;
-                progress.set_eval_success_rate(rate);
-                tracing::info!(
-                    step = eval.env_step,
-                    episodes = eval.episodes,
-                    success_rate = rate,
-                    "evaluation"
-                );
-                last_eval_success_rate = Some(rate);
-                pending_eval = None;
-            } else if expired || (eval.waiting.is_empty() && eval.episodes == 0) {
-                tracing::warn!(
-                    id = eval.id,
-                    "evaluation got no result (its actors left, or it timed out); dropped"
-                );
-                pending_eval = None;
-            }
+        let Some(eval) = &self.pending_eval else {
+            return Ok(());
+        };
+        let answered = eval.waiting.is_empty() && eval.episodes > 0;
+        let expired = eval.asked.elapsed() > EVAL_TIMEOUT;
+        if answered || (expired && eval.episodes > 0) {
+            let rate = f64::from(eval.successes) / f64::from(eval.episodes);
+            let mean_return = eval.returns.iter().sum::<f32>() / eval.returns.len() as f32;
+            self.metrics
+                .scalar(keys::EVAL_SUCCESS_RATE, eval.env_step, rate)?;
+            let mean_return = f64::from(mean_return);
+            self.metrics
+                .scalar(keys::EVAL_EPISODIC_RETURN, eval.env_step, mean_return)?;
+            self.metrics.flush()?;
+            self.progress.set_eval_success_rate(rate);
+            tracing::info!(
+                step = eval.env_step,
+                episodes = eval.episodes,
+                success_rate = rate,
+                "evaluation"
+            );
+            self.last_eval_success_rate = Some(rate);
+            self.pending_eval = None;
+        } else if expired || (eval.waiting.is_empty() && eval.episodes == 0) {
+            tracing::warn!(
+                id = eval.id,
+                "evaluation got no result (its actors left, or it timed out); dropped"
+            );
+            self.pending_eval = None;
         }
-
-        if trainer.env_steps() >= next_checkpoint {
-            checkpoint::save(&trainer, &options.run_dir)?;
-            while next_checkpoint <= trainer.env_steps() {
-                next_checkpoint += config.learner.checkpoint_every_steps;
-            }
-        }
+        Ok(())
     }
 
-    let checkpoint = checkpoint::save(&trainer, &options.run_dir)?;
-    metrics.flush()?;
-    progress.finish();
-    runtime.block_on(control.put(&Control::Stop))?;
-    tracing::info!(steps = trainer.env_steps(), checkpoint = %checkpoint.display(), "learner stopped");
-    // Give the stop message time to leave before the session closes.
-    std::thread::sleep(Duration::from_millis(300));
-    Ok(LearnerSummary {
-        env_steps: trainer.env_steps(),
-        episodes: trainer.episodes(),
-        version: trainer.version(),
-        last_eval_success_rate,
-        checkpoint,
-    })
+    /// The final checkpoint, then `Control::Stop` to the actors.
+    fn finish(mut self, run_dir: &std::path::Path) -> Result<LearnerSummary, LearnerError> {
+        let checkpoint = checkpoint::save(&self.trainer, run_dir)?;
+        self.metrics.flush()?;
+        self.progress.finish();
+        self.runtime
+            .block_on(self.channels.control.put(&Control::Stop))?;
+        tracing::info!(
+            steps = self.trainer.env_steps(),
+            checkpoint = %checkpoint.display(),
+            "learner stopped"
+        );
+        // Give the stop message time to leave before the session closes.
+        std::thread::sleep(Duration::from_millis(300));
+        Ok(LearnerSummary {
+            env_steps: self.trainer.env_steps(),
+            episodes: self.trainer.episodes(),
+            version: self.trainer.version(),
+            last_eval_success_rate: self.last_eval_success_rate,
+            checkpoint,
+        })
+    }
 }
 
 /// The per-round metrics: replay sizes, rate limiter, version lag, transport health.

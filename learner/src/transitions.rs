@@ -79,7 +79,12 @@ mod tests {
         };
         Episode {
             actor_id: "a".into(),
+            episode_id: 0,
+            chunk_index: 0,
+            last: true,
             policy_version: 0,
+            seed: 0,
+            first_step: 0,
             goal: vec![7.0, 8.0],
             observations: (0..=5).map(|t| t as f32).collect(),
             actions: vec![0.1, 0.2, 0.3, 0.4, 0.5],
@@ -89,6 +94,7 @@ mod tests {
             high_level: vec![decision(0), decision(2), decision(4)],
             success: true,
             terminated: true,
+            truncated: false,
         }
     }
 

@@ -5,6 +5,27 @@ use std::net::TcpListener;
 use zenoh::Config;
 
 use crate::error::ProtocolError;
+use crate::keys::Keys;
+
+/// Where a process finds its run: the run id and its Zenoh endpoints.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunAddress {
+    /// The run (`csr/<run_id>/...`).
+    pub run_id: String,
+    /// Endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (the learner).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to, e.g. `tcp/<learner-host>:7447` (an actor).
+    pub connect: Vec<String>,
+}
+
+impl RunAddress {
+    /// The run's keys and a peer session on these endpoints (see [`peer_config`]).
+    pub async fn open(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
+        let keys = Keys::new(&self.run_id)?;
+        let session = open(peer_config(&self.listen, &self.connect)?).await?;
+        Ok((session, keys))
+    }
+}
 
 /// A peer-mode configuration that listens on `listen` and connects to `connect` (endpoints such
 /// as `tcp/127.0.0.1:7447`), with multicast scouting off, as containers and loopback tests
