@@ -15,12 +15,14 @@ rootfs="$context/rootfs"
 mkdir -p "$rootfs/usr/local/bin" "$rootfs/usr/local/lib" "$rootfs/csr" "$rootfs/tmp" "$rootfs/runs"
 cp "$binary" "$rootfs/usr/local/bin/csr"
 cp "$root/.mujoco/lib/libmujoco.so.3.17.0" "$rootfs/usr/local/lib/"
-# Every shared library the binary and MuJoCo load, at the path the loader looks for it.
+# Every shared library the binary and MuJoCo load (MuJoCo itself is copied above), and the
+# dynamic loader, at the paths the loader looks for them.
 LD_LIBRARY_PATH="$root/.mujoco/lib" ldd "$binary" "$root/.mujoco/lib/libmujoco.so.3.17.0" \
-  | awk '/=> \//{print $3} /^\s*\/lib/{print $1}' | sort -u | while read -r lib; do
-    mkdir -p "$rootfs$(dirname "$lib")"
-    cp -L "$lib" "$rootfs$lib"
-  done
+  | awk '/libmujoco/ {next} /=> \// {print $3} /^[ \t]*\// {print $1}' | sort -u \
+  | while read -r lib; do
+      mkdir -p "$rootfs$(dirname "$lib")"
+      cp -L "$lib" "$rootfs$lib"
+    done
 cp -r "$root/configs" "$rootfs/csr/configs"
 cp "$root/deploy/Dockerfile" "$context/Dockerfile"
 docker build --quiet --tag csr:latest "$context"
