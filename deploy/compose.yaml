@@ -1,5 +1,5 @@
 # A learner and two actors, each in its own container on a private network. Build the image
-# first: `deploy/build-image.sh`; then `docker compose -f deploy/compose.yaml up`.
+# first: `deploy/build-image.sh`; then `docker-compose -f deploy/compose.yaml up`.
 # Checkpoints and metrics land in the `runs` volume. To add actors on other hosts, run
 # `csr actor --connect tcp/<this host>:7447 --run-id compose` there (the port is published).
 services:
