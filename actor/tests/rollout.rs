@@ -52,10 +52,9 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
     }
 }
 
-fn run(config: &Config, version: u64, mode: Mode, seed: u64) -> (Vec<EpisodeChunk>, f32, usize) {
+fn run(config: &Config, bundle: &Bundle, mode: Mode, seed: u64) -> (Vec<EpisodeChunk>, f32, usize) {
     let mut task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
-    let bundle = bundle(config, &task, version);
-    let mut policies = Policies::from_bundle(config, &bundle).unwrap();
+    let mut policies = Policies::from_bundle(config, bundle).unwrap();
     let mut chunks = Vec::new();
     let label = EpisodeLabel {
         actor_id: "actor-t".into(),
@@ -81,13 +80,14 @@ fn run(config: &Config, version: u64, mode: Mode, seed: u64) -> (Vec<EpisodeChun
 #[test]
 fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
     let config = config();
-    let (chunks, _, steps) = run(&config, 1, Mode::Train, 5);
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let bundle = bundle(&config, &task, 1);
+    let (chunks, _, steps) = run(&config, &bundle, Mode::Train, 5);
     let shapes = csr_actor::shapes(&config, &task);
     let encoder = CausalEncoder::from_bytes(
         &config.representation,
         shapes.obs_dim,
-        &bundle(&config, &task, 1).causal_encoder,
+        &bundle.causal_encoder,
         Backend::default(),
     )
     .unwrap();
@@ -158,7 +158,9 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
 
 #[test]
 fn evaluation_episodes_publish_nothing() {
-    let (chunks, _, steps) = run(&config(), 1, Mode::Eval, 3);
+    let config = config();
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let (chunks, _, steps) = run(&config, &bundle(&config, &task, 1), Mode::Eval, 3);
     assert!(chunks.is_empty());
     assert_eq!(steps, 500);
 }
@@ -166,12 +168,14 @@ fn evaluation_episodes_publish_nothing() {
 #[test]
 fn version_zero_acts_at_random_for_the_warm_up() {
     let config = config();
-    let (a, _, _) = run(&config, 0, Mode::Train, 1);
-    let (b, _, _) = run(&config, 0, Mode::Train, 2);
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let bundle = bundle(&config, &task, 0);
+    let (a, _, _) = run(&config, &bundle, Mode::Train, 1);
+    let (b, _, _) = run(&config, &bundle, Mode::Train, 2);
     assert_ne!(
         a[0].actions, b[0].actions,
         "random actions depend on the seed"
     );
-    let (c, _, _) = run(&config, 0, Mode::Train, 1);
+    let (c, _, _) = run(&config, &bundle, Mode::Train, 1);
     assert_eq!(a[0].actions, c[0].actions, "and only on the seed");
 }

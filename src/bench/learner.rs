@@ -57,6 +57,7 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             })
             .collect();
         let report = serde_json::json!({
+            "build": build_profile(),
             "shape": {"obs": shape.obs, "act": shape.act, "batch": shape.batch, "hidden": shape.hidden},
             "backends": backends,
             "representation_updates_per_sec": null,
@@ -90,8 +91,24 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             ),
         }
         println!("CSR representation updates/s: not measured (no representation module yet)");
+        if cfg!(debug_assertions) {
+            println!(
+                "note: debug build; debug assertions in burn's gemm roughly halve its matmul \
+                 speed, so compare with `cargo run --release -- bench learner`"
+            );
+        }
     }
     Ok(())
+}
+
+/// `"debug"` or `"release"`: debug assertions (on in the dev profile, dependencies included)
+/// make the gemm matmul kernels that dominate a TD3 update about 2x slower.
+fn build_profile() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    }
 }
 
 /// The PyTorch script's updates per second, or `None` when the interpreter has no torch.
