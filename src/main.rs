@@ -65,6 +65,8 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // Every subcommand runs its networks on this thread.
+    csr_agent::device::flush_denormals(true);
     let result = match cli.command {
         Command::Train(args) => train::run(args),
         Command::Learner(args) => learner::run_learner(args),
