@@ -3,12 +3,14 @@
 
 use std::time::Instant;
 
-use csr_config::Td3Config;
+use csr_config::{RepresentationConfig, Td3Config};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 use crate::device::Backend;
+use crate::episodes::{Episode, EpisodeStore};
+use crate::representation::Representation;
 use crate::td3::{ActionBounds, Batch, PolicyNet, Td3};
 
 /// Sizes of the benchmarked TD3 update (the defaults of the PyTorch script).
@@ -134,6 +136,54 @@ pub fn td3_updates_per_sec(backend: Backend, shape: Td3BenchShape, n: usize) -> 
     n as f64 / start.elapsed().as_secs_f64()
 }
 
+/// TD3 updates per second in the first and the last of `windows` windows of 500 updates on one
+/// fixed batch with small negative rewards, on a thread of its own with denormal flushing `flush`
+/// ([`crate::device::flush_denormals`]). Such steady, sparse-gradient training drives Adam's
+/// moments of dead units into the subnormal range, which the random batches of
+/// [`td3_updates_per_sec`] do not.
+pub fn td3_sustained_updates_per_sec(backend: Backend, flush: bool, windows: usize) -> (f64, f64) {
+    const WINDOW: usize = 500;
+    std::thread::spawn(move || {
+        crate::device::flush_denormals(flush);
+        let shape = Td3BenchShape::default();
+        let config = Td3Config {
+            batch_size: shape.batch,
+            hidden: shape.hidden,
+            ..Td3Config::default()
+        };
+        let bounds = ActionBounds::symmetric(shape.act, 1.0);
+        let mut td3 = Td3::new(shape.obs, bounds, &config, backend, 0);
+        let (n, o, a) = (shape.batch, shape.obs, shape.act);
+        let obs: Vec<f32> = (0..n * o)
+            .map(|i| ((i * 7919) % 100) as f32 / 10.0)
+            .collect();
+        let next_obs: Vec<f32> = obs.iter().map(|x| x + 0.01).collect();
+        let action: Vec<f32> = (0..n * a)
+            .map(|i| ((i * 31) % 200) as f32 / 100.0 - 1.0)
+            .collect();
+        let reward: Vec<f32> = (0..n).map(|i| -((i % 10) as f32) / 10.0).collect();
+        let done = vec![0.0; n];
+        let batch = Batch {
+            obs: &obs,
+            action: &action,
+            reward: &reward,
+            next_obs: &next_obs,
+            done: &done,
+        };
+        let mut rates = Vec::with_capacity(windows);
+        for _ in 0..windows.max(1) {
+            let start = Instant::now();
+            for _ in 0..WINDOW {
+                td3.update(&batch).expect("bench batch fits");
+            }
+            rates.push(WINDOW as f64 / start.elapsed().as_secs_f64());
+        }
+        (rates[0], rates[rates.len() - 1])
+    })
+    .join()
+    .expect("the bench thread does not panic")
+}
+
 /// Microseconds per single-observation [`PolicyNet::act`] call on `backend`.
 pub fn policy_act_micros(backend: Backend, shape: Td3BenchShape, n: usize) -> f64 {
     let config = Td3Config {
@@ -163,6 +213,46 @@ pub fn policy_act_micros(backend: Backend, shape: Td3BenchShape, n: usize) -> f6
     micros
 }
 
+/// CSR representation updates per second on `backend`: one Adam step on `L_repr` (eq. 10, all
+/// terms on, Table II/III sizes and batch) over a store of 20 random 500-step episodes of `obs`
+/// observation and `act` action numbers; sampling the batch is included, as in the learner.
+/// 3 warm-up steps, then `n` timed ones.
+pub fn representation_updates_per_sec(backend: Backend, obs: usize, act: usize, n: usize) -> f64 {
+    const WINDOW: usize = 20;
+    let mut rng = StdRng::seed_from_u64(2);
+    let mut store = EpisodeStore::new(obs, act, 20);
+    for _ in 0..20 {
+        let mut normal = |len: usize| -> Vec<f32> {
+            (0..len)
+                .map(|_| rng.sample::<f32, _>(StandardNormal))
+                .collect()
+        };
+        store.push(Episode {
+            observations: normal(501 * obs),
+            actions: normal(500 * act),
+        });
+    }
+    let config = RepresentationConfig::default();
+    let mut representation = Representation::new(&config, WINDOW, obs, act, backend, 3);
+    representation
+        .begin_round(&store, &mut rng)
+        .expect("bench rows fit");
+    let mut step = |rng: &mut StdRng| {
+        let batch = representation
+            .sample_batch(&store, rng)
+            .expect("a filled store");
+        representation.update(&batch).expect("bench batch fits");
+    };
+    for _ in 0..3 {
+        step(&mut rng);
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        step(&mut rng);
+    }
+    n as f64 / start.elapsed().as_secs_f64()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,7 +266,11 @@ mod tests {
             let shape = Td3BenchShape::default();
             let u = td3_updates_per_sec(backend, shape, 200);
             let a = policy_act_micros(backend, shape, 2000);
-            println!("{backend}: {u:.1} TD3 updates/s, {a:.1} µs per policy act");
+            let r = representation_updates_per_sec(backend, 29, 8, 10);
+            println!(
+                "{backend}: {u:.1} TD3 updates/s, {a:.1} µs per policy act, \
+                 {r:.1} representation updates/s"
+            );
         }
     }
 }

@@ -7,7 +7,10 @@ use std::process::Command;
 
 use anyhow::{Context, anyhow};
 use clap::Args;
-use csr_agent::bench::{Td3BenchShape, policy_act_micros, td3_updates_per_sec};
+use csr_agent::bench::{
+    Td3BenchShape, policy_act_micros, representation_updates_per_sec,
+    td3_sustained_updates_per_sec, td3_updates_per_sec,
+};
 use csr_agent::device::Backend;
 
 use crate::CliError;
@@ -24,6 +27,13 @@ pub struct LearnerBenchArgs {
     /// Timed single-observation policy calls per backend.
     #[arg(long, default_value_t = 5000)]
     acts: usize,
+    /// Timed CSR representation updates per backend (after 3 warm-up updates).
+    #[arg(long, default_value_t = 20)]
+    representation_updates: usize,
+    /// Also run 3,000 TD3 updates on one sparse-reward batch with and without denormal
+    /// flushing (about a minute), and print the first and last 500 updates' rates.
+    #[arg(long)]
+    sustained: bool,
     /// Python interpreter with torch for the reference number.
     #[arg(long, default_value = "python3")]
     python: PathBuf,
@@ -32,11 +42,15 @@ pub struct LearnerBenchArgs {
     torch_script: PathBuf,
 }
 
+/// The benchmark's TD3 observation is an ant state plus a 2-d subgoal; the representation
+/// sees the state alone.
+const SUBGOAL_DIM: usize = 2;
+
 /// Runs `csr bench learner`.
 pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
-    if args.updates == 0 || args.acts == 0 {
+    if args.updates == 0 || args.acts == 0 || args.representation_updates == 0 {
         return Err(CliError::Usage(anyhow!(
-            "--updates and --acts must be at least 1"
+            "--updates, --acts and --representation-updates must be at least 1"
         )));
     }
     let shape = Td3BenchShape::default();
@@ -44,23 +58,44 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
     for &backend in Backend::ALL {
         let updates = td3_updates_per_sec(backend, shape, args.updates);
         let act_us = policy_act_micros(backend, shape, args.acts);
-        rows.push((backend, updates, act_us));
+        let repr = representation_updates_per_sec(
+            backend,
+            shape.obs - SUBGOAL_DIM,
+            shape.act,
+            args.representation_updates,
+        );
+        rows.push((backend, updates, act_us, repr));
     }
+    let sustained = args.sustained.then(|| {
+        [true, false].map(|flush| {
+            (
+                flush,
+                td3_sustained_updates_per_sec(Backend::Flex, flush, 6),
+            )
+        })
+    });
     let torch = torch_updates_per_sec(&args)?;
     let best = rows.iter().map(|r| r.1).fold(0.0, f64::max);
     let ratio = torch.map(|t| best / t);
     if args.json {
         let backends: Vec<_> = rows
             .iter()
-            .map(|(b, u, a)| {
-                serde_json::json!({"backend": b.name(), "td3_updates_per_sec": u, "policy_act_us": a})
+            .map(|(b, u, a, r)| {
+                serde_json::json!({
+                    "backend": b.name(),
+                    "td3_updates_per_sec": u,
+                    "policy_act_us": a,
+                    "representation_updates_per_sec": r,
+                })
             })
             .collect();
         let report = serde_json::json!({
             "build": build_profile(),
             "shape": {"obs": shape.obs, "act": shape.act, "batch": shape.batch, "hidden": shape.hidden},
             "backends": backends,
-            "representation_updates_per_sec": null,
+            "sustained_td3_updates_per_sec": sustained.map(|runs| runs.map(|(flush, (first, last))| {
+                serde_json::json!({"flush_denormals": flush, "first_500": first, "last_500": last})
+            })),
             "torch_td3_updates_per_sec": torch,
             "ratio_best_burn_over_torch": ratio,
         });
@@ -74,11 +109,18 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             shape.batch, shape.obs, shape.act, shape.hidden
         );
         println!(
-            "{:<10} {:>12} {:>16}",
-            "backend", "updates/s", "policy act µs"
+            "{:<10} {:>12} {:>16} {:>20}",
+            "backend", "updates/s", "policy act µs", "repr. updates/s"
         );
-        for (b, u, a) in &rows {
-            println!("{:<10} {:>12.1} {:>16.1}", b.name(), u, a);
+        for (b, u, a, r) in &rows {
+            println!("{:<10} {:>12.1} {:>16.1} {:>20.2}", b.name(), u, a, r);
+        }
+        for (flush, (first, last)) in sustained.into_iter().flatten() {
+            let label = if flush { "flushed" } else { "kept" };
+            println!(
+                "sustained sparse-reward TD3, denormals {label}: {first:.1} updates/s in the \
+                 first 500, {last:.1} in the last 500 of 3,000"
+            );
         }
         match (torch, ratio) {
             (Some(t), Some(r)) => {
@@ -90,7 +132,11 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
                 args.python.display()
             ),
         }
-        println!("CSR representation updates/s: not measured (no representation module yet)");
+        println!(
+            "CSR representation update: obs {} act {}, Table II/III sizes, all loss terms",
+            shape.obs - SUBGOAL_DIM,
+            shape.act
+        );
         if cfg!(debug_assertions) {
             println!(
                 "note: debug build; debug assertions in burn's gemm roughly halve its matmul \
