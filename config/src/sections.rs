@@ -33,10 +33,12 @@ pub struct HierarchyConfig {
     /// Bound of the high-level action: each relative subgoal coordinate lies in
     /// [-subgoal_range, subgoal_range] of the causal space (Table II's distance limit d_g = 10).
     pub subgoal_range: f32,
-    /// HIRO-style off-policy correction of stored high-level actions (off in the paper; not
-    /// implemented yet, so `true` is refused on load).
+    /// HIRO-style off-policy correction of stored high-level actions (off in the paper): at
+    /// sample time each subgoal is replaced by the candidate under which the current low-level
+    /// policy most likely took the segment's actions.
     pub off_policy_correction: bool,
-    /// Candidate subgoals tried by the off-policy correction.
+    /// Candidate subgoals tried by the off-policy correction: the stored one, the achieved
+    /// displacement `phi_c(s_{t+H}) - phi_c(s_t)`, and the rest drawn around the latter.
     pub correction_candidates: usize,
 }
 

@@ -64,18 +64,14 @@ impl Config {
         }
 
         let h = &self.hierarchy;
-        if h.off_policy_correction {
-            return Err(fail(
-                "hierarchy.off_policy_correction",
-                "the HIRO-style correction is not implemented in this version; set it to false",
-            ));
-        }
         at_least_one("hierarchy.subgoal_interval", h.subgoal_interval as u64)?;
         positive("hierarchy.subgoal_range", h.subgoal_range.into())?;
-        at_least_one(
-            "hierarchy.correction_candidates",
-            h.correction_candidates as u64,
-        )?;
+        if h.correction_candidates < 2 {
+            return Err(fail(
+                "hierarchy.correction_candidates",
+                "must be at least 2 (the stored subgoal and the achieved displacement)",
+            ));
+        }
 
         let t = &self.td3;
         positive("td3.actor_lr", t.actor_lr)?;

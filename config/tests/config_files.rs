@@ -105,9 +105,9 @@ fn impossible_values_name_their_key() {
         ),
         ("discount = 0.99", "discount = nan", "td3.discount"),
         (
-            "off_policy_correction = false",
-            "off_policy_correction = true",
-            "hierarchy.off_policy_correction",
+            "correction_candidates = 10",
+            "correction_candidates = 1",
+            "hierarchy.correction_candidates",
         ),
     ] {
         let text = antmaze_u_text().replace(from, to);

@@ -22,6 +22,7 @@ mod error;
 pub mod hierarchy;
 pub mod metrics;
 pub mod node;
+pub mod off_policy_correction;
 pub mod progress;
 pub mod rate_limiter;
 pub mod replay;

@@ -17,6 +17,7 @@ use rand::rngs::StdRng;
 
 use crate::assembly::Episode;
 use crate::hierarchy::LowLevelBatch;
+use crate::off_policy_correction::{OffPolicyCorrection, Segment};
 use crate::rate_limiter::{RateLimit, RateLimiter};
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::transitions::{push_high_level, push_low_level};
@@ -69,6 +70,8 @@ pub struct Trainer {
     representation: Representation,
     rnd: Rnd,
     counts: VisitCounts,
+    /// HIRO's relabelling of high-level actions, when `hierarchy.off_policy_correction` is on.
+    correction: Option<OffPolicyCorrection>,
     low_replay: ReplayBuffer,
     high_replay: ReplayBuffer,
     store: EpisodeStore,
@@ -98,10 +101,20 @@ impl Trainer {
             extra_dim: sub,
             capacity: config.td3.low_buffer_size,
         };
+        let low_bounds = ActionBounds::symmetric(act, 1.0);
+        let correction = config.hierarchy.off_policy_correction.then(|| {
+            let segment = Segment {
+                interval: config.hierarchy.subgoal_interval,
+                obs_dim: obs,
+                action_dim: act,
+            };
+            let candidates = config.hierarchy.correction_candidates;
+            OffPolicyCorrection::new(segment, candidates, range, low_bounds.clone())
+        });
         let high_spec = ReplaySpec {
             obs_dim: obs + goal,
             action_dim: sub,
-            extra_dim: 0,
+            extra_dim: correction.as_ref().map_or(0, |c| c.segment().width()),
             capacity: config.td3.high_buffer_size,
         };
         let rate = RateLimiter::new(RateLimit {
@@ -111,13 +124,7 @@ impl Trainer {
         })
         .map_err(|e| AgentError::Shape(e.to_string()))?;
         Ok(Self {
-            low: Td3::new(
-                obs + sub,
-                ActionBounds::symmetric(act, 1.0),
-                &config.td3,
-                backend,
-                seed,
-            ),
+            low: Td3::new(obs + sub, low_bounds, &config.td3, backend, seed),
             high: Td3::new(
                 obs + goal,
                 ActionBounds::symmetric(sub, range),
@@ -135,6 +142,7 @@ impl Trainer {
             ),
             rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
             counts: VisitCounts::new(sub, config.exploration.count_cell_size),
+            correction,
             low_batch: LowLevelBatch::new(&low_spec),
             high_batch: Batch::new(&high_spec),
             low_replay: ReplayBuffer::new(low_spec),
@@ -188,7 +196,8 @@ impl Trainer {
     /// representation's episode store, and the visit counts under the current `phi_c`.
     pub fn ingest(&mut self, episode: &Episode) -> Result<(), AgentError> {
         push_low_level(episode, &mut self.low_replay);
-        push_high_level(episode, self.shapes.obs_dim, &mut self.high_replay);
+        let segment = self.correction.as_ref().map(|c| c.segment());
+        push_high_level(episode, self.shapes.obs_dim, segment, &mut self.high_replay);
         let visited = &episode.observations[self.shapes.obs_dim..];
         self.counts
             .record_rows(&self.representation.encode_causal(visited)?);
@@ -237,11 +246,21 @@ impl Trainer {
             q.push_to("low_q_values", &mut report.losses);
         }
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
+        let mut relabelled = 0;
         if high_owed > 0 && !self.high_replay.is_empty() {
             for _ in 0..high_owed {
                 self.high_replay
                     .sample_into(batch_size, &mut self.rng, &mut self.high_batch)
                     .expect("the buffer is not empty");
+                if let Some(correction) = &self.correction {
+                    let (representation, low) = (&self.representation, &self.low);
+                    relabelled += correction.relabel(
+                        &mut self.high_batch,
+                        |states| representation.encode_causal(states),
+                        |inputs| low.act_batch(inputs),
+                        &mut self.rng,
+                    )?;
+                }
                 let b = &self.high_batch;
                 let losses = self.high.update(&Td3Batch {
                     obs: &b.obs,
@@ -255,6 +274,10 @@ impl Trainer {
                 losses.actor_loss.into_iter().for_each(|l| actor.add(l));
             }
             report.high_updates = high_owed;
+            if self.correction.is_some() {
+                let share = relabelled as f32 / (high_owed as usize * batch_size) as f32;
+                report.losses.push(("high_relabelled_fraction", share));
+            }
             critic.push_to("high_critic_loss", &mut report.losses);
             actor.push_to("high_actor_loss", &mut report.losses);
             q.push_to("high_q_values", &mut report.losses);
@@ -401,4 +424,97 @@ pub mod checkpoint_files {
     pub const RND_PREDICTOR: &str = "rnd_predictor.bpk";
     /// `psi_tar`.
     pub const RND_TARGET: &str = "rnd_target.bpk";
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use csr_protocol::HighLevelDecision;
+    use rand::Rng;
+
+    const STEPS: usize = 60;
+    const H: usize = 20;
+
+    /// A random-walk episode of a 4-d point (2-d action) with a decision every H steps.
+    fn episode(id: u64) -> Episode {
+        let mut rng = StdRng::seed_from_u64(id);
+        let mut state = [0.0f32; 4];
+        let mut observations = state.to_vec();
+        let mut actions = Vec::new();
+        for _ in 0..STEPS {
+            let a: [f32; 2] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            state[0] += a[0];
+            state[1] += a[1];
+            observations.extend_from_slice(&state);
+            actions.extend_from_slice(&a);
+        }
+        let high_level = (0..STEPS / H)
+            .map(|k| HighLevelDecision {
+                step: (k * H) as u32,
+                action: vec![rng.random_range(-10.0..10.0), rng.random_range(-10.0..10.0)],
+                by_count: false,
+            })
+            .collect();
+        Episode {
+            actor_id: "test".into(),
+            episode_id: id,
+            chunk_index: 0,
+            last: true,
+            policy_version: 0,
+            seed: id,
+            first_step: 0,
+            goal: vec![5.0, 5.0],
+            observations,
+            actions,
+            rewards: vec![0.0; STEPS],
+            intrinsic_rewards: vec![0.0; STEPS],
+            subgoals: vec![0.0; 2 * STEPS],
+            high_level,
+            success: false,
+            terminated: false,
+            truncated: true,
+        }
+    }
+
+    #[test]
+    fn the_off_policy_correction_relabels_high_level_batches_when_on() {
+        let mut config = Config::from_toml_str("version = 1", "test.toml").unwrap();
+        config.td3.warmup_steps = 0;
+        config.td3.batch_size = 16;
+        config.td3.hidden = 16;
+        config.hierarchy.off_policy_correction = true;
+        config.hierarchy.subgoal_interval = H;
+        let shapes = Shapes {
+            task: "test".into(),
+            obs_dim: 4,
+            action_dim: 2,
+            goal_dim: 2,
+            subgoal_dim: 2,
+        };
+        let mut trainer = Trainer::new(&config, shapes).unwrap();
+        assert_eq!(
+            trainer.high_replay.spec().extra_dim,
+            1 + H * (4 + 2),
+            "segments are kept"
+        );
+        for id in 0..5 {
+            trainer.ingest(&episode(id)).unwrap();
+        }
+        let report = trainer.train_round().unwrap();
+        assert!(report.high_updates > 0);
+        let relabelled = report
+            .losses
+            .iter()
+            .find(|(key, _)| *key == "high_relabelled_fraction")
+            .expect("the correction ran")
+            .1;
+        // Random stored subgoals: the untrained policy's likelihood prefers some other candidate
+        // for at least some rows.
+        assert!((0.0..=1.0).contains(&relabelled) && relabelled > 0.0);
+
+        config.hierarchy.off_policy_correction = false;
+        let shapes = trainer.shapes().clone();
+        let plain = Trainer::new(&config, shapes).unwrap();
+        assert_eq!(plain.high_replay.spec().extra_dim, 0);
+    }
 }

@@ -10,8 +10,11 @@
 //!   where the segment runs to the next decision (k = H, or fewer at the episode's end),
 //!   `R = sum of the segment's external plus intrinsic rewards` (section III-A; Eq. 11 adds
 //!   `r_int` to the external reward), and `done` marks the segment that reached the goal.
+//!   With the off-policy correction on, `extra` holds the segment's low-level states and
+//!   actions ([`Segment`]).
 
 use crate::assembly::Episode;
+use crate::off_policy_correction::Segment;
 use crate::replay::{ReplayBuffer, Transition};
 
 /// Pushes every low-level step of `episode` into `low` (spec: obs `obs_dim`, action
@@ -32,9 +35,18 @@ pub fn push_low_level(episode: &Episode, low: &mut ReplayBuffer) {
 }
 
 /// Pushes one transition per high-level decision of `episode` into `high` (spec: obs
-/// `obs_dim + goal_dim`, action `subgoal_dim`, no extra). Returns the number pushed.
-pub fn push_high_level(episode: &Episode, obs_dim: usize, high: &mut ReplayBuffer) -> usize {
+/// `obs_dim + goal_dim`, action `subgoal_dim`, extra `segment.width()` or none). Returns the
+/// number pushed. A segment longer than H (decisions further apart than the actor's interval)
+/// keeps its first H steps in `extra`.
+pub fn push_high_level(
+    episode: &Episode,
+    obs_dim: usize,
+    segment: Option<&Segment>,
+    high: &mut ReplayBuffer,
+) -> usize {
     let steps = episode.steps();
+    let action_dim = episode.actions.len() / steps.max(1);
+    let mut extra = Vec::new();
     let goal = &episode.goal;
     let state_goal = |t: usize| {
         let mut row = episode.observations[t * obs_dim..(t + 1) * obs_dim].to_vec();
@@ -51,13 +63,21 @@ pub fn push_high_level(episode: &Episode, obs_dim: usize, high: &mut ReplayBuffe
             .map(|t| episode.rewards[t] + episode.intrinsic_rewards[t])
             .sum();
         let reached = (start..end).any(|t| episode.rewards[t] > 0.0);
+        if let Some(segment) = segment {
+            let last = end.min(start + segment.interval);
+            segment.pack(
+                &episode.observations[start * obs_dim..last * obs_dim],
+                &episode.actions[start * action_dim..last * action_dim],
+                &mut extra,
+            );
+        }
         high.push(&Transition {
             obs: &state_goal(start),
             action: &decision.action,
             reward,
             next_obs: &state_goal(end),
             done: reached && episode.terminated,
-            extra: &[],
+            extra: &extra,
         });
     }
     decisions.len()
@@ -125,7 +145,7 @@ mod tests {
             extra_dim: 0,
             capacity: 10,
         });
-        assert_eq!(push_high_level(&episode(), 1, &mut high), 3);
+        assert_eq!(push_high_level(&episode(), 1, None, &mut high), 3);
         let first = high.get(0).unwrap();
         assert_eq!(first.obs, &[0.0, 7.0, 8.0]);
         assert_eq!(first.next_obs, &[2.0, 7.0, 8.0]);
@@ -136,5 +156,24 @@ mod tests {
         assert_eq!(last.next_obs, &[5.0, 7.0, 8.0]);
         assert_eq!(last.reward, 1.5);
         assert!(last.done);
+    }
+
+    #[test]
+    fn high_level_transitions_carry_their_segments_for_the_correction() {
+        let segment = Segment {
+            interval: 2,
+            obs_dim: 1,
+            action_dim: 1,
+        };
+        let mut high = ReplayBuffer::new(ReplaySpec {
+            obs_dim: 3,
+            action_dim: 2,
+            extra_dim: segment.width(),
+            capacity: 10,
+        });
+        push_high_level(&episode(), 1, Some(&segment), &mut high);
+        // [k | s_t, s_t+1 | a_t, a_t+1]; the last segment has one step, padded.
+        assert_eq!(high.get(1).unwrap().extra, &[2.0, 2.0, 3.0, 0.3, 0.4]);
+        assert_eq!(high.get(2).unwrap().extra, &[1.0, 4.0, 0.0, 0.5, 0.0]);
     }
 }
