@@ -325,8 +325,10 @@ impl Task {
         let bp = &self.bp;
         let mut obs = Vec::with_capacity(bp.spec.obs_dim);
         let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        let heading = bp.obs_heading.map(|i| [qpos[i].cos(), qpos[i].sin()]);
         let parts = [
             &qpos[bp.obs_qpos.clone()],
+            heading.as_ref().map_or(&[][..], |h| &h[..]),
             &qvel[bp.obs_qvel.clone()],
             &qpos[bp.obs_extra_qpos.clone()],
         ];

@@ -32,9 +32,9 @@
 //! use csr_tasks::{make, TaskOptions};
 //!
 //! let mut task = make("pointmaze-u", TaskOptions::default()).unwrap();
-//! assert_eq!(task.spec().obs_dim, 6);
+//! assert_eq!(task.spec().obs_dim, 7); // x, y, cos and sin of the heading, velocities
 //! let obs = task.reset(7);
-//! assert_eq!(obs.len(), 6);
+//! assert_eq!(obs.len(), 7);
 //! let step = task.step(&[1.0, 0.0]).unwrap();
 //! assert_eq!(step.reward, 0.0); // the goal (0, 8) is behind the U's wall
 //! assert!(task.step(&[f32::NAN, 0.0]).is_err());

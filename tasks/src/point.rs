@@ -10,6 +10,9 @@ use crate::mjcf::RobotParts;
 
 /// `qpos` (and `qvel`) entries of the point: x, y, heading.
 pub(crate) const NQ: usize = 3;
+/// Observation size: x, y, cos and sin of the heading, then the three velocities. The heading
+/// is unlimited (the point may turn many times), so it is observed on the unit circle.
+pub(crate) const OBS_DIM: usize = 7;
 /// Largest turn per control step, in radians.
 pub(crate) const MAX_TURN: f64 = 0.25;
 

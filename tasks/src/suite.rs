@@ -51,9 +51,12 @@ pub(crate) struct Blueprint {
     pub training_goals: TrainingGoals,
     /// The goal a fresh task starts with.
     pub initial_goal: Vec<f64>,
-    /// The observation: `qpos[obs_qpos] ++ qvel[obs_qvel] ++ qpos[obs_extra_qpos]
-    /// ++ (anchor xyz if obs_anchor)`.
+    /// The observation: `qpos[obs_qpos] ++ (cos, sin of qpos[obs_heading]) ++ qvel[obs_qvel]
+    /// ++ qpos[obs_extra_qpos] ++ (anchor xyz if obs_anchor)`.
     pub obs_qpos: Range<usize>,
+    /// An unlimited hinge observed as a point on the unit circle, so that the observation stays
+    /// bounded however often the robot turns.
+    pub obs_heading: Option<usize>,
     pub obs_qvel: Range<usize>,
     pub obs_extra_qpos: Range<usize>,
     pub obs_anchor: bool,
@@ -141,6 +144,7 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
                 training_goals: TrainingGoals::Fixed(goal.clone()),
                 initial_goal: goal,
                 obs_qpos: 0..cheetah::NQ,
+                obs_heading: None,
                 obs_qvel: 0..cheetah::NQ,
                 obs_extra_qpos: 0..0,
                 obs_anchor: false,
@@ -170,6 +174,7 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
                 training_goals: TrainingGoals::Box(lo.to_vec(), hi.to_vec()),
                 initial_goal: centre,
                 obs_qpos: 0..reacher::NQ,
+                obs_heading: None,
                 obs_qvel: 0..reacher::NQ,
                 obs_extra_qpos: 0..0,
                 obs_anchor: true,
@@ -185,7 +190,7 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
             maze.write_world_geoms(&mut world);
             Blueprint {
                 spec: spec(
-                    2 * point::NQ,
+                    point::OBS_DIM,
                     2,
                     2,
                     500,
@@ -200,7 +205,8 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
                 anchor: Anchor::RootXy,
                 training_goals: TrainingGoals::Maze,
                 initial_goal: goal,
-                obs_qpos: 0..point::NQ,
+                obs_qpos: 0..2,
+                obs_heading: Some(2),
                 obs_qvel: 0..point::NQ,
                 obs_extra_qpos: 0..0,
                 obs_anchor: false,
@@ -241,6 +247,7 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
                 training_goals: TrainingGoals::Maze,
                 initial_goal: goal,
                 obs_qpos: 0..ant::NQ,
+                obs_heading: None,
                 obs_qvel: 0..ant::NV,
                 obs_extra_qpos: ant::NQ..ant::NQ + extra,
                 obs_anchor: false,

@@ -41,7 +41,7 @@ fn every_task_loads_with_the_dimensions_of_the_table() {
         ("antpush", 31, 8, 2, 500, Some([0.0, 8.0])),
         ("halfcheetah-hurdle", 18, 6, 2, 1000, Some([4.0, 0.2])),
         ("reacher3d", 17, 7, 3, 100, None),
-        ("pointmaze-u", 6, 2, 2, 500, Some([0.0, 8.0])),
+        ("pointmaze-u", 7, 2, 2, 500, Some([0.0, 8.0])),
     ];
     assert_eq!(table.len(), TaskName::ALL.len());
     for (name, obs, act, goal, steps, eval) in table {
@@ -179,6 +179,23 @@ fn the_point_cannot_leave_the_free_cells() {
     }
     let x = t.qpos()[0];
     assert!(x > 9.0 && x < 10.0, "x = {x}");
+}
+
+#[test]
+fn the_points_heading_is_observed_on_the_unit_circle() {
+    let mut t = task("pointmaze-u");
+    t.reset(3);
+    // Turning on the spot for 200 steps winds the hinge to about 50 radians.
+    let mut obs = Vec::new();
+    for _ in 0..200 {
+        obs = t.step(&[0.0, 1.0]).unwrap().obs;
+    }
+    let heading = t.qpos()[2];
+    assert!(heading > 40.0, "heading {heading}");
+    let (cos, sin) = (f64::from(obs[2]), f64::from(obs[3]));
+    assert!((cos - heading.cos()).abs() < 1e-5, "cos {cos} of {heading}");
+    assert!((sin - heading.sin()).abs() < 1e-5, "sin {sin} of {heading}");
+    assert_eq!(&obs[..2], &t.achieved_goal()[..], "x, y come first");
 }
 
 /// Sets the goal (if given), places the robot with `place(qpos, goal)` and checks reward and
@@ -412,7 +429,8 @@ fn distractors_are_n_0_4_noise_and_leave_physics_alone() {
     };
     let mut with = Task::new(TaskName::PointMazeU, opts).unwrap();
     let mut without = task("pointmaze-u");
-    assert_eq!(with.spec().obs_dim, 6 + k);
+    let own = without.spec().obs_dim;
+    assert_eq!(with.spec().obs_dim, own + k);
     let actions = random_actions(2, 499, 3);
     let (mut a, mut b) = (vec![with.reset(9)], vec![without.reset(9)]);
     for seed in 9..15 {
@@ -423,10 +441,10 @@ fn distractors_are_n_0_4_noise_and_leave_physics_alone() {
     let mut noise = Vec::new();
     for (oa, ob) in a.iter().zip(&b) {
         assert_eq!(
-            oa[..6].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            oa[..own].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             ob.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
-        noise.extend(oa[6..].iter().map(|&v| f64::from(v)));
+        noise.extend(oa[own..].iter().map(|&v| f64::from(v)));
     }
     let n = noise.len() as f64;
     let mean = noise.iter().sum::<f64>() / n;
