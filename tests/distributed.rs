@@ -30,7 +30,7 @@ fn small_config(dir: &Path) -> PathBuf {
         ("hidden = 300", "hidden = 64"),
         ("warmup_steps = 5000", "warmup_steps = 500"),
         ("updates_per_env_step = 1.0", "updates_per_env_step = 0.1"),
-        ("update_every_episodes = 100", "update_every_episodes = 2"),
+        ("update_every_episodes = 20", "update_every_episodes = 2"),
         ("updates_per_round = 100", "updates_per_round = 5"),
         (
             "rnd_update_every_episodes = 50",
@@ -279,7 +279,7 @@ fn a_bad_config_exits_with_code_2_naming_the_key() {
     let text = std::fs::read_to_string(repo().join("configs/pointmaze-u.toml")).unwrap();
     for (from, to, key) in [
         (
-            "subgoal_interval = 20",
+            "subgoal_interval = 5",
             "subgoal_interval = 0",
             "hierarchy.subgoal_interval",
         ),
@@ -295,6 +295,8 @@ fn a_bad_config_exits_with_code_2_naming_the_key() {
             "task.name",
         ),
     ] {
+        // A stale pattern would leave the config valid, and `csr train` would then train.
+        assert!(text.contains(from), "configs/pointmaze-u.toml has no {from:?}");
         std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
         for command in ["train", "learner"] {
             let out = Command::new(CSR)
