@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use csr_actor::node::evaluate;
 use csr_actor::policies::Policies;
-use csr_protocol::EvalRequest;
+use csr_protocol::{EpisodeChunk, EvalRequest};
 use csr_tasks::TaskOptions;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -26,6 +26,11 @@ pub struct EvalArgs {
     /// Seed of the evaluation episodes.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Also write every step of the episodes to this CSV file: the state's first two numbers
+    /// (x, y on the maze tasks), `z = phi_c(s)`, and the subgoal's target `z + sg` in the causal
+    /// space.
+    #[arg(long)]
+    trace: Option<PathBuf>,
 }
 
 /// Runs `csr eval`.
@@ -56,6 +61,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         goal: None,
     };
     let mut rng = StdRng::seed_from_u64(args.seed);
+    let mut episodes = Vec::new();
     let result = evaluate(
         &mut task,
         &mut policies,
@@ -63,8 +69,13 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         "eval",
         &request,
         &mut rng,
+        &mut |chunk| episodes.push(chunk),
     )
     .context("running evaluation episodes")?;
+    if let Some(path) = &args.trace {
+        write_trace(path, &episodes, &policies)
+            .with_context(|| format!("writing the trace {}", path.display()))?;
+    }
     let mean_return = result.returns.iter().sum::<f32>() / result.returns.len().max(1) as f32;
     println!(
         "{}: policy version {}, {} / {} episodes reached the goal (success rate {:.2}), mean return {:.3}",
@@ -76,4 +87,56 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         mean_return
     );
     Ok(())
+}
+
+/// Writes `episode,step,x,y,z_0..,target_0..,decision,reward` rows, one per step of `episodes`
+/// (each a whole evaluation episode, one chunk).
+fn write_trace(
+    path: &std::path::Path,
+    episodes: &[EpisodeChunk],
+    policies: &Policies,
+) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let Some(first) = episodes.first() else {
+        return out.flush();
+    };
+    let sub = first.subgoals.len() / first.rewards.len().max(1);
+    let obs_dim = first.observations.len() / (first.rewards.len() + 1);
+    let dims = |prefix: &str| {
+        (0..sub)
+            .map(|d| format!("{prefix}_{d}"))
+            .collect::<Vec<_>>()
+    };
+    writeln!(
+        out,
+        "episode,step,x,y,{},{},decision,reward",
+        dims("z").join(","),
+        dims("target").join(",")
+    )?;
+    for (episode, chunk) in episodes.iter().enumerate() {
+        let states = &chunk.observations[..chunk.rewards.len() * obs_dim];
+        let z = policies.encode(states);
+        for (t, reward) in chunk.rewards.iter().enumerate() {
+            let (s, z_t) = (&states[t * obs_dim..], &z[t * sub..(t + 1) * sub]);
+            let target = z_t
+                .iter()
+                .zip(&chunk.subgoals[t * sub..])
+                .map(|(z, sg)| z + sg);
+            let decision = chunk.high_level.iter().any(|d| d.step as usize == t);
+            let numbers: Vec<String> = [s[0], s[1]]
+                .into_iter()
+                .chain(z_t.iter().copied())
+                .chain(target)
+                .map(|v| v.to_string())
+                .collect();
+            writeln!(
+                out,
+                "{episode},{t},{},{},{reward}",
+                numbers.join(","),
+                u8::from(decision)
+            )?;
+        }
+    }
+    out.flush()
 }

@@ -251,7 +251,8 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         );
     }
 
-    // `csr eval` loads the checkpoint and replays the evaluation protocol.
+    // `csr eval` loads the checkpoint and replays the evaluation protocol, with a trace.
+    let trace = dir.join("trace.csv");
     let out: Output = Command::new(CSR)
         .args([
             "eval",
@@ -259,6 +260,8 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
             run_dir.to_str().unwrap(),
             "--episodes",
             "2",
+            "--trace",
+            trace.to_str().unwrap(),
         ])
         .stdin(Stdio::null())
         .output()
@@ -270,6 +273,19 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(stdout.contains("/ 2 episodes reached the goal"), "{stdout}");
+    let trace = std::fs::read_to_string(trace).unwrap();
+    let mut lines = trace.lines();
+    assert_eq!(
+        lines.next(),
+        Some("episode,step,x,y,z_0,z_1,target_0,target_1,decision,reward")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.iter().all(|r| r.len() == 10));
+    assert_eq!(rows[0][..2], [0.0, 0.0], "episode 0 starts at step 0");
+    assert!(rows.iter().any(|r| r[0] == 1.0), "both episodes are traced");
+    assert_eq!(rows[0][8], 1.0, "the first step is a high-level decision");
 }
 
 #[test]
@@ -296,7 +312,10 @@ fn a_bad_config_exits_with_code_2_naming_the_key() {
         ),
     ] {
         // A stale pattern would leave the config valid, and `csr train` would then train.
-        assert!(text.contains(from), "configs/pointmaze-u.toml has no {from:?}");
+        assert!(
+            text.contains(from),
+            "configs/pointmaze-u.toml has no {from:?}"
+        );
         std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
         for command in ["train", "learner"] {
             let out = Command::new(CSR)

@@ -142,7 +142,15 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             policies = Policies::from_bundle(&config, &bundle)?;
         }
         while let Some(request) = channels.eval_requests.try_recv()? {
-            let result = evaluate(&mut task, &mut policies, &config, id, &request, &mut rng)?;
+            let result = evaluate(
+                &mut task,
+                &mut policies,
+                &config,
+                id,
+                &request,
+                &mut rng,
+                &mut |_| {},
+            )?;
             runtime.block_on(channels.eval_results.put(&result))?;
         }
         // The rate limiter's credit: wait while it is used up (the learner is behind).
@@ -224,7 +232,7 @@ fn episode_seed_base(run_seed: u64, actor_id: &str) -> u64 {
 }
 
 /// Runs the evaluation episodes of `request` (deterministic policies, the task's evaluation
-/// goal unless the request names one).
+/// goal unless the request names one); each episode is handed whole to `trace`.
 pub fn evaluate(
     task: &mut Task,
     policies: &mut Policies,
@@ -232,6 +240,7 @@ pub fn evaluate(
     actor_id: &str,
     request: &EvalRequest,
     rng: &mut StdRng,
+    trace: &mut dyn FnMut(EpisodeChunk),
 ) -> Result<EvalResult, ActorError> {
     let mut returns = Vec::with_capacity(request.episodes as usize);
     let mut successes = 0;
@@ -257,7 +266,7 @@ pub fn evaluate(
             &goal,
             usize::MAX,
             rng,
-            &mut |_| {},
+            trace,
         )?;
         successes += u32::from(outcome.success);
         returns.push(outcome.external_return);

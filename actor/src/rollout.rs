@@ -90,9 +90,9 @@ impl ChunkBuffer {
     }
 }
 
-/// Runs one episode of `task` towards `goal` and returns its outcome. In [`Mode::Train`] every
-/// `chunk_steps` steps (and at the end) the steps so far are handed to `publish` as an
-/// [`EpisodeChunk`]; in [`Mode::Eval`] nothing is published.
+/// Runs one episode of `task` towards `goal` and returns its outcome. Every `chunk_steps` steps
+/// (and at the end) the steps so far are handed to `publish` as an [`EpisodeChunk`]: the actor
+/// publishes training episodes, and `csr eval --trace` writes evaluation episodes out.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episode(
     task: &mut Task,
@@ -214,7 +214,7 @@ pub fn run_episode(
         obs = step.obs;
         z = z_next;
         let done = step.terminated || step.truncated;
-        if train && (done || chunk.rewards.len() >= chunk_steps) {
+        if done || chunk.rewards.len() >= chunk_steps {
             publish(chunk.take(&obs, done, step.terminated));
         }
         if done {

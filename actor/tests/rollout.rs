@@ -157,12 +157,28 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
 }
 
 #[test]
-fn evaluation_episodes_publish_nothing() {
+fn evaluation_episodes_explore_nothing() {
     let config = config();
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
-    let (chunks, _, steps) = run(&config, &bundle(&config, &task, 1), Mode::Eval, 3);
-    assert!(chunks.is_empty());
+    let bundle = bundle(&config, &task, 1);
+    let (chunks, _, steps) = run(&config, &bundle, Mode::Eval, 3);
     assert_eq!(steps, 500);
+    assert_eq!(
+        chunks.len(),
+        5,
+        "handed out like training episodes, for traces"
+    );
+    assert!(
+        chunks
+            .iter()
+            .all(|c| c.intrinsic_rewards.iter().all(|&r| r == 0.0))
+    );
+    let decisions: Vec<_> = chunks.iter().flat_map(|c| &c.high_level).collect();
+    assert_eq!(decisions.len(), 500 / config.hierarchy.subgoal_interval);
+    assert!(
+        decisions.iter().all(|d| !d.by_count),
+        "no count-based subgoals"
+    );
 }
 
 #[test]
