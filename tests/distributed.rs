@@ -37,6 +37,8 @@ fn small_config(dir: &Path) -> PathBuf {
             "rnd_update_every_episodes = 2",
         ),
         ("rnd_updates_per_round = 50", "rnd_updates_per_round = 5"),
+        // The whole method (RND included), whatever the smoke task's own choice.
+        ("rnd = false", "rnd = true"),
         ("eval_every_steps = 10000", "eval_every_steps = 1500"),
         ("eval_episodes = 10", "eval_episodes = 2"),
     ];

@@ -17,6 +17,8 @@ fn config() -> Config {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/pointmaze-u.toml");
     let mut config = Config::load(path).unwrap();
     config.td3.hidden = 32;
+    // The whole method, whatever the smoke task's own choice.
+    config.exploration.rnd = true;
     config
 }
 
