@@ -190,8 +190,9 @@ impl OffPolicyCorrection {
                 -0.5 * squared
             };
             // The stored subgoal wins ties, so an unchanged policy keeps it.
+            let scores: Vec<f32> = (0..c).map(log_likelihood).collect();
             let best = (1..c).fold(0, |best, cand| {
-                if log_likelihood(cand) > log_likelihood(best) {
+                if scores[cand] > scores[best] {
                     cand
                 } else {
                     best
