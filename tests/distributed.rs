@@ -118,6 +118,12 @@ fn exit_within(child: &mut Child, timeout: Duration, log: &Path) -> std::process
     }
 }
 
+/// The distributed run's `--steps`: long enough that an actor is killed mid-run.
+const TOTAL_STEPS: u64 = 12_000;
+
+/// PointMaze-U's episode length (a training episode ends earlier only on success).
+const EPISODE_STEPS: u64 = 500;
+
 #[test]
 fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor() {
     let dir = scratch("distributed");
@@ -145,7 +151,7 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
             "--run-dir",
             run_dir.to_str().unwrap(),
             "--steps",
-            "6000",
+            &TOTAL_STEPS.to_string(),
         ],
         &learner_log,
     );
@@ -163,7 +169,10 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
             &dir.join(format!("{id}.log")),
         )
     };
+    // The second actor joins late, when the first already has the learner's credit: it must
+    // get its share, and the first must not run far ahead on stale policies.
     let mut first = actor("actor-a");
+    std::thread::sleep(Duration::from_secs(1));
     let mut second = actor("actor-b");
 
     // Both actors' data arrive, and both run with advancing policy versions.
@@ -182,6 +191,10 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     );
 
     // Killing one actor leaves the learner and the other actor running.
+    assert!(
+        learner.try_wait().unwrap().is_none(),
+        "the run ended before an actor could be killed: raise TOTAL_STEPS"
+    );
     second.kill().unwrap();
     second.wait().unwrap();
     let steps_at_kill = values(&metrics(&run_dir), "actor/actor-a/env_steps")
@@ -221,6 +234,19 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         status.success(),
         "actor failed:\n{}",
         log_text(&dir.join("actor-a.log"))
+    );
+    // The run stops at its step limit: credit never exceeds what the run has left, so the
+    // actors overshoot it by at most the episode each had started.
+    let summary = log_text(&learner_log);
+    let received: u64 = summary
+        .split("learner: ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no learner summary in the log:\n{summary}"));
+    assert!(
+        (TOTAL_STEPS..=TOTAL_STEPS + 2 * EPISODE_STEPS).contains(&received),
+        "--steps {TOTAL_STEPS} with two actors of {EPISODE_STEPS}-step episodes stopped at {received}"
     );
     let rows = metrics(&run_dir);
     let eval = values(&rows, "eval/success_rate");

@@ -62,6 +62,33 @@ struct Counters {
     started: Instant,
 }
 
+impl Counters {
+    /// The stats message the learner records as `actor/<id>/...`.
+    fn stats(
+        &self,
+        actor_id: &str,
+        policies: &Policies,
+        bundles: &BundleReceiver,
+        node: &Node,
+    ) -> ActorStats {
+        ActorStats {
+            actor_id: actor_id.to_string(),
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            steps_per_second: (self.env_steps as f64
+                / self.started.elapsed().as_secs_f64().max(1e-9))
+                as f32,
+            policy_version: policies.version(),
+            version_lag: bundles.version() - policies.version(),
+            throttled_seconds: self.throttled.as_secs_f64(),
+            rejected_messages: node.rejections().total(),
+        }
+    }
+}
+
+/// How often a throttled actor (one waiting for credit) still publishes its stats.
+const STATS_WHILE_THROTTLED: Duration = Duration::from_secs(1);
+
 /// Runs an actor until the learner says stop or `stop` is set (Ctrl-C).
 pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary, ActorError> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -138,31 +165,45 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         if stopping(&channels) {
             break;
         }
-        if let Some(bundle) = channels.bundles.try_newer()? {
-            policies = Policies::from_bundle(&config, &bundle)?;
-        }
-        while let Some(request) = channels.eval_requests.try_recv()? {
-            let result = evaluate(
-                &mut task,
-                &mut policies,
-                &config,
-                id,
-                &request,
-                &mut rng,
-                &mut |_| {},
-            )?;
-            runtime.block_on(channels.eval_results.put(&result))?;
-        }
-        // The rate limiter's credit: wait while it is used up (the learner is behind).
-        while counters.env_steps >= counters.allowed_env_steps {
+        // The rate limiter's credit: wait while it is used up (the learner is behind). The
+        // newest bundle is taken up while waiting (credit usually follows a new bundle), and
+        // an evaluation the learner asks for meanwhile is answered at once: the learner waits
+        // for it, at the end of a run before it stops.
+        let mut last_stats = Instant::now();
+        loop {
+            if let Some(bundle) = channels.bundles.try_newer()? {
+                policies = Policies::from_bundle(&config, &bundle)?;
+            }
+            while let Some(request) = channels.eval_requests.try_recv()? {
+                let result = evaluate(
+                    &mut task,
+                    &mut policies,
+                    &config,
+                    id,
+                    &request,
+                    &mut rng,
+                    &mut |_| {},
+                )?;
+                runtime.block_on(channels.eval_results.put(&result))?;
+            }
+            if counters.env_steps < counters.allowed_env_steps {
+                break;
+            }
             if let Some(credit) = channels.credit.try_recv()?
                 && credit.instance == instance
             {
+                // Round again: a bundle sent with the credit is taken up first.
                 counters.allowed_env_steps = credit.allowed_env_steps;
                 continue;
             }
             if stopping(&channels) {
                 break 'episodes;
+            }
+            // A throttled actor still reports, so its waiting shows in the metrics.
+            if last_stats.elapsed() >= STATS_WHILE_THROTTLED {
+                let stats = counters.stats(id, &policies, &channels.bundles, &node);
+                runtime.block_on(channels.stats.put(&stats))?;
+                last_stats = Instant::now();
             }
             let waited = Instant::now();
             std::thread::sleep(Duration::from_millis(5));
@@ -199,18 +240,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         }
         counters.env_steps += outcome.steps as u64;
         counters.episodes += 1;
-        let stats = ActorStats {
-            actor_id: id.clone(),
-            env_steps: counters.env_steps,
-            episodes: counters.episodes,
-            steps_per_second: (counters.env_steps as f64
-                / counters.started.elapsed().as_secs_f64().max(1e-9))
-                as f32,
-            policy_version: policies.version(),
-            version_lag: channels.bundles.version() - policies.version(),
-            throttled_seconds: counters.throttled.as_secs_f64(),
-            rejected_messages: node.rejections().total(),
-        };
+        let stats = counters.stats(id, &policies, &channels.bundles, &node);
         runtime.block_on(channels.stats.put(&stats))?;
     }
     tracing::info!(actor = %id, steps = counters.env_steps, "stopping");

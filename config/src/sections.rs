@@ -269,7 +269,9 @@ pub struct LearnerConfig {
     /// Rate limiter: gradient updates (of the low level) per received environment step.
     pub updates_per_env_step: f32,
     /// Rate limiter margin: how many environment steps actors may run ahead of the ratio before
-    /// they are throttled.
+    /// they are throttled (each may then finish the episode it started). It bounds the data in
+    /// flight and so the policy lag: two episodes keeps two actors busy while the learner trains
+    /// without letting them run far ahead of Algorithm 1's one-episode-then-update schedule.
     pub rate_margin_steps: u64,
     /// Evaluate every this many environment steps (paper: 50,000).
     pub eval_every_steps: u64,
@@ -287,7 +289,7 @@ impl Default for LearnerConfig {
             seed: 0,
             total_env_steps: 0,
             updates_per_env_step: 1.0,
-            rate_margin_steps: 20_000,
+            rate_margin_steps: 1_000,
             eval_every_steps: 50_000,
             eval_episodes: 10,
             checkpoint_every_steps: 100_000,

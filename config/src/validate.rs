@@ -160,6 +160,8 @@ impl Config {
             "learner.updates_per_env_step",
             l.updates_per_env_step.into(),
         )?;
+        // With no margin, a learner that has paid for every step received grants no credit.
+        at_least_one("learner.rate_margin_steps", l.rate_margin_steps)?;
         at_least_one("learner.eval_every_steps", l.eval_every_steps)?;
         at_least_one("learner.eval_episodes", l.eval_episodes as u64)?;
         at_least_one("learner.checkpoint_every_steps", l.checkpoint_every_steps)?;

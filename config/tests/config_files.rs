@@ -109,6 +109,11 @@ fn impossible_values_name_their_key() {
             "correction_candidates = 1",
             "hierarchy.correction_candidates",
         ),
+        (
+            "rate_margin_steps = 1000",
+            "rate_margin_steps = 0",
+            "learner.rate_margin_steps",
+        ),
     ] {
         let text = antmaze_u_text().replace(from, to);
         assert_ne!(text, antmaze_u_text(), "{from} not in the file");

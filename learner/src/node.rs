@@ -330,14 +330,25 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
-    /// Credits: each actor may take its received steps plus an equal share of what the rate
-    /// limiter allows; republished often, since only the newest counts.
+    /// Credits: each actor may take its received steps plus its [share](crate::rate_limiter::RateLimiter::share)
+    /// of what the rate limiter allows and the run has left; republished often, since only the
+    /// newest counts.
+    ///
+    /// An actor checks its credit before each episode and then runs the episode whole, so all
+    /// actors together produce at most what the limiter allows plus one episode each: what is
+    /// in flight (sent, not yet received) is bounded by `rate_margin_steps` plus an episode per
+    /// actor, and so are the policy version lag and the steps left unread when the run ends.
     fn grant_credits(&mut self) -> Result<(), LearnerError> {
         let due = self.credits_due || self.last_credit.elapsed() >= Duration::from_millis(200);
         if !due || self.actors.is_empty() {
             return Ok(());
         }
-        let share = self.trainer.rate().env_steps_allowed() / self.actors.len() as u64;
+        let total = self.config.learner.total_env_steps;
+        let left = match total {
+            0 => u64::MAX,
+            total => total.saturating_sub(self.trainer.env_steps()),
+        };
+        let share = self.trainer.rate().share(self.actors.len(), left);
         for (id, actor) in &self.actors {
             if !self.channels.credits.contains_key(id) {
                 let key = self.channels.node.keys().credit(id)?;

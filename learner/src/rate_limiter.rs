@@ -120,6 +120,15 @@ impl RateLimiter {
     pub fn is_throttling(&self) -> bool {
         self.env_steps_allowed() == 0
     }
+
+    /// The env steps each of `actors` actors may take beyond what it has delivered: an equal
+    /// share of [`env_steps_allowed`](Self::env_steps_allowed), never more than the `steps_left`
+    /// of the run, rounded up so that any credit at all lets every actor run (a share rounded
+    /// down to 0 would stall them all while the learner waits for data).
+    pub fn share(&self, actors: usize, steps_left: u64) -> u64 {
+        let allowed = self.env_steps_allowed().min(steps_left);
+        allowed.div_ceil(actors.max(1) as u64)
+    }
 }
 
 #[cfg(test)]
@@ -205,6 +214,24 @@ mod tests {
         let allowed: Vec<u64> = row.iter().map(|r| r.1).collect();
         assert_eq!(owed, [0, 0, 0, 0, 1, 2, 3, 3, 2, 3, 2, 1, 0, 0]);
         assert_eq!(allowed, [6, 5, 4, 3, 2, 1, 0, 0, 1, 0, 1, 2, 3, 3]);
+    }
+
+    #[test]
+    fn shares_split_the_credit_round_up_and_respect_the_steps_left() {
+        let mut rl = limiter(1.0, 10, 0);
+        assert_eq!(rl.share(2, u64::MAX), 5);
+        assert_eq!(rl.share(3, u64::MAX), 4);
+        assert_eq!(rl.share(2, 4), 2, "the run has 4 steps left");
+        assert_eq!(rl.share(2, 0), 0, "the run is over");
+        rl.record_env_steps(9);
+        assert_eq!(rl.env_steps_allowed(), 1);
+        assert_eq!(
+            rl.share(8, u64::MAX),
+            1,
+            "one step of credit still lets all 8 run"
+        );
+        rl.record_env_steps(1);
+        assert_eq!(rl.share(8, u64::MAX), 0);
     }
 
     #[test]
