@@ -4,7 +4,7 @@
 //!
 //! # Brief overview
 //! - [`nn::Mlp`] ([`nn::MlpConfig`]): the multilayer perceptron every network here uses.
-//! - [`td3::Td3`]: actor, twin critics, targets, Adam; [`td3::Td3::update`] takes a
+//! - [`td3::Td3`]: actor, twin critics, targets, Adam ([`adam::FusedAdam`]); [`td3::Td3::update`] takes a
 //!   [`td3::Batch`] of row-major f32 slices and returns [`td3::Td3Losses`].
 //! - [`td3::PolicyNet`]: the inference-only actor that actor processes run every step, built from
 //!   [`td3::Td3::actor_bytes`].
@@ -33,6 +33,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod adam;
 pub mod bench;
 pub mod counts;
 pub mod device;

@@ -13,10 +13,11 @@
 //! states the predictor had learnt.
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 use csr_config::ExplorationConfig;
 
+use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::nn::{Mlp, MlpConfig};
 use crate::representation::{row_count, tensor};
@@ -54,7 +55,7 @@ impl Rnd {
             predictor_inference: predictor.valid(),
             predictor,
             target,
-            optim: AdamConfig::new().init(),
+            optim: FusedAdam::default().init(),
             lr: config.rnd_lr,
             r_max: config.intrinsic_reward_max,
             causal_dim,

@@ -13,13 +13,14 @@ pub use networks::{ActionBounds, Actor, TwinCritic};
 pub use policy::{PolicyNet, PolicySpec};
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use csr_config::Td3Config;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
+use crate::adam::FusedAdam;
 use crate::nn::polyak_update;
 use crate::{AgentError, weights};
 
@@ -125,8 +126,8 @@ impl Td3 {
             critic_target: critic.valid(),
             actor,
             critic,
-            actor_optim: AdamConfig::new().init(),
-            critic_optim: AdamConfig::new().init(),
+            actor_optim: FusedAdam::default().init(),
+            critic_optim: FusedAdam::default().init(),
             action_scale: row(&spec.bounds.scale),
             action_offset: row(&spec.bounds.offset),
             spec,
@@ -194,9 +195,8 @@ impl Td3 {
         let q_mean = q1.clone().mean();
         let critic_loss = (q1 - y.clone()).square().mean() + (q2 - y).square().mean();
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
-        self.critic = self
-            .critic_optim
-            .step(cfg.critic_lr, self.critic.clone(), grads);
+        let critic = take_module(&mut self.critic, &self.critic_target);
+        self.critic = self.critic_optim.step(cfg.critic_lr, critic, grads);
 
         // ---- delayed actor step and Polyak targets ----
         self.updates += 1;
@@ -205,9 +205,8 @@ impl Td3 {
             let frozen = self.critic.valid(); // constants here: no critic weight grads
             let loss = -frozen.q1(obs.clone(), self.actor.forward(obs)).mean();
             let grads = GradientsParams::from_grads(loss.backward(), &self.actor);
-            self.actor = self
-                .actor_optim
-                .step(cfg.actor_lr, self.actor.clone(), grads);
+            let actor = take_module(&mut self.actor, &self.actor_target);
+            self.actor = self.actor_optim.step(cfg.actor_lr, actor, grads);
             actor_loss = Some(scalar(loss));
             self.actor_target = polyak_update(self.actor_target.clone(), &self.actor, cfg.tau);
             self.critic_target = polyak_update(self.critic_target.clone(), &self.critic, cfg.tau);
@@ -247,6 +246,13 @@ impl Td3 {
     fn tensor(&self, data: &[f32], rows: usize, cols: usize) -> Tensor<2> {
         Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), &self.device)
     }
+}
+
+/// Moves `module` out of its slot, leaving a cheap stand-in (`stand_in`'s shared weights) until
+/// the caller puts the stepped module back. The optimiser then holds the only handle to the
+/// weights and updates them without copying them first.
+fn take_module<M: Module>(module: &mut M, stand_in: &M) -> M {
+    std::mem::replace(module, stand_in.clone())
 }
 
 fn scalar(t: Tensor<1>) -> f32 {

@@ -41,11 +41,12 @@ pub use dynamics::{DynamicsPrediction, LatentDynamics, TokenLinear};
 pub use encoder::{CausalEncoder, Decoder, NonCausalEncoder};
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use csr_config::RepresentationConfig;
 use rand::Rng;
 
+use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch};
 use crate::{AgentError, loss, weights};
@@ -179,8 +180,8 @@ impl Representation {
             obs_dim,
             action_dim,
             dynamics: LatentDynamics::new(config, action_dim, &device),
-            encoder_optim: AdamConfig::new().init(),
-            dynamics_optim: AdamConfig::new().init(),
+            encoder_optim: FusedAdam::default().init(),
+            dynamics_optim: FusedAdam::default().init(),
             round: Round {
                 old_causal: encoders.causal.valid(),
                 stability_set: Vec::new(),
