@@ -330,9 +330,9 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
-    /// Credits: each actor may take its received steps plus its [share](crate::rate_limiter::RateLimiter::share)
-    /// of what the rate limiter allows and the run has left; republished often, since only the
-    /// newest counts.
+    /// Credits: each actor may take its received steps plus its share
+    /// ([`RateLimiter::share`](crate::rate_limiter::RateLimiter::share)) of what the rate limiter
+    /// allows and the run has left; republished often, since only the newest counts.
     ///
     /// An actor checks its credit before each episode and then runs the episode whole, so all
     /// actors together produce at most what the limiter allows plus one episode each: what is
