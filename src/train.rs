@@ -51,8 +51,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     let mut learner = Command::new(&exe);
     learner
         .arg("learner")
-        .arg("--config")
-        .arg(&args.config.config)
+        .args(args.config.to_args())
         .arg("--run-dir")
         .arg(&run_dir)
         .args(["--run-id", &run_id, "--listen", &endpoint]);

@@ -29,7 +29,11 @@ fn small_config(dir: &Path) -> PathBuf {
     let replacements = [
         ("hidden = 300", "hidden = 64"),
         ("warmup_steps = 5000", "warmup_steps = 500"),
-        ("updates_per_env_step = 1.0", "updates_per_env_step = 0.1"),
+        ("low_updates_per_step = 1.0", "low_updates_per_step = 0.1"),
+        (
+            "high_updates_per_step = 0.1",
+            "high_updates_per_step = 0.01",
+        ),
         ("update_every_episodes = 20", "update_every_episodes = 2"),
         ("updates_per_round = 100", "updates_per_round = 5"),
         (
@@ -359,6 +363,47 @@ fn a_bad_config_exits_with_code_2_naming_the_key() {
             assert!(
                 stderr.contains("bad.toml"),
                 "{stderr} does not name the file"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_bad_override_or_a_switch_the_task_cannot_take_exits_with_code_2() {
+    for (config, set, key) in [
+        ("pointmaze-u", "td3.nope=1", "nope"),
+        ("pointmaze-u", "td3", "--set td3"),
+        (
+            "pointmaze-u",
+            "representation.subgoal_space=z",
+            "subgoal_space",
+        ),
+        (
+            "halfcheetah-hurdle",
+            "representation.subgoal_space=xy",
+            "representation.subgoal_space",
+        ),
+        (
+            "reacher3d",
+            "hierarchy.hindsight_goals=4",
+            "hierarchy.hindsight_goals",
+        ),
+    ] {
+        let path = repo().join("configs").join(format!("{config}.toml"));
+        for command in ["train", "learner"] {
+            let out = Command::new(CSR)
+                .args([command, "--config", path.to_str().unwrap(), "--set", set])
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{command} --set {set}: {stderr}"
+            );
+            assert!(
+                stderr.contains(key),
+                "{command}: {stderr} does not name {key}"
             );
         }
     }

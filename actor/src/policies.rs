@@ -5,8 +5,9 @@ use csr_agent::counts::{CountSnapshot as Counts, VisitCounts};
 use csr_agent::device::Backend;
 use csr_agent::representation::CausalEncoder;
 use csr_agent::rnd::Rnd;
+use csr_agent::subgoal_space;
 use csr_agent::td3::{ActionBounds, PolicyNet, PolicySpec};
-use csr_config::Config;
+use csr_config::{Config, SubgoalSpace};
 use csr_protocol::{Bundle, CountSnapshot, Shapes};
 use rand::Rng;
 
@@ -45,6 +46,7 @@ pub struct Policies {
     low: PolicyNet,
     high: PolicyNet,
     encoder: CausalEncoder,
+    subgoal_space: SubgoalSpace,
     rnd: Rnd,
     counts: VisitCounts,
     input: Vec<f32>,
@@ -69,6 +71,7 @@ impl Policies {
                 &bundle.causal_encoder,
                 backend,
             )?,
+            subgoal_space: config.representation.subgoal_space,
             rnd,
             counts: VisitCounts::restore(&counts),
             input: Vec::new(),
@@ -80,10 +83,10 @@ impl Policies {
         self.version
     }
 
-    /// `phi_c(s)`.
+    /// The subgoal-space coordinates of `s`: `phi_c(s)`, or the robot's xy
+    /// ([`csr_agent::subgoal_space`]).
     pub fn encode(&self, obs: &[f32]) -> Vec<f32> {
-        self.encoder
-            .encode_rows(obs)
+        subgoal_space::encode(self.subgoal_space, &self.encoder, obs)
             .expect("observation sizes are checked against the bundle's shapes")
     }
 

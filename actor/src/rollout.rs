@@ -1,7 +1,8 @@
 //! One episode of the hierarchical agent (Algorithm 1, lines 4-15), with no networking: the
 //! actor process publishes what it returns, and `csr eval` runs it in evaluation mode.
 
-use csr_config::Config;
+use csr_agent::counts::scale_into_box;
+use csr_config::{Config, CountBound};
 use csr_protocol::{EpisodeChunk, HighLevelDecision};
 use csr_tasks::{Task, TaskError};
 use rand::Rng;
@@ -149,12 +150,16 @@ pub fn run_episode(
                     .map(|_| rng.random_range(-range..=range))
                     .collect()
             } else if by_count {
-                policies.count_subgoal(
+                let mut offset = policies.count_subgoal(
                     &z,
                     exploration.count_distance,
                     exploration.count_extension,
                     rng,
-                )
+                );
+                if exploration.count_bound == CountBound::Scale {
+                    scale_into_box(&mut offset, range);
+                }
+                offset
             } else {
                 let mut action = policies.high_action(&obs, goal);
                 if train {

@@ -53,6 +53,16 @@ pub struct CountSubgoal {
     pub offset: Vec<f32>,
 }
 
+/// Scales `offset` down along its direction until every coordinate lies in `[-range, range]`
+/// (`exploration.count_bound = "scale"`); an offset already inside is left as it is.
+pub fn scale_into_box(offset: &mut [f32], range: f32) {
+    let largest = offset.iter().fold(0.0f32, |m, a| m.max(a.abs()));
+    if largest > range {
+        let factor = range / largest;
+        offset.iter_mut().for_each(|a| *a *= factor);
+    }
+}
+
 /// The visit counter `C` of Algorithm 1: a sparse grid over the causal space.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisitCounts {

@@ -43,6 +43,7 @@ pub mod loss;
 pub mod nn;
 pub mod representation;
 pub mod rnd;
+pub mod subgoal_space;
 pub mod td3;
 pub mod weights;
 

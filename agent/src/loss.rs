@@ -10,6 +10,8 @@
 
 use burn::tensor::Tensor;
 
+use csr_config::DynamicsGradient;
+
 use crate::representation::{Latent, LatentDynamics};
 
 /// `log(2 pi) / 2`, the constant of the Gaussian negative log-likelihood.
@@ -75,8 +77,11 @@ pub fn gaussian_nll(mu: Tensor<2>, log_sigma: Tensor<2>, target: Tensor<2>) -> T
 /// Causal dynamics loss `L_dyn`, eq. (5) (section IV-A; appendix A.3):
 /// `E[ -log p_c(sg(z_{c,t+1}) | sg(z_{c,t}), sg(z_{nc,t}), a_t) - log p_nc(sg(z_{nc,t+1}) | sg(z_{nc,t}), a_t) ]`.
 ///
-/// Every latent input and target is behind a stop-gradient exactly as eq. (5) writes it, so
-/// this term trains the dynamics model only; it never moves the encoders. The two log-terms of
+/// With [`DynamicsGradient::Detached`] every latent input and target is behind a stop-gradient
+/// exactly as eq. (5) writes it, so this term trains the dynamics model only; it never moves
+/// the encoders. With [`DynamicsGradient::ThroughInputs`] the inputs `z_{c,t}, z_{nc,t}` carry
+/// gradients into the encoders (the targets stay detached), so the causal mask of eq. (3)
+/// shapes phi_c: a z_c that the masked model cannot predict costs. The two log-terms of
 /// the factorisation (3) are the causal and the non-causal dimensions of one diagonal Gaussian:
 /// the mask inside [`LatentDynamics`] makes the non-causal means and scales independent of
 /// `z_c`, so their sum is the sum over all latent dimensions.
@@ -91,13 +96,14 @@ pub fn dynamics_loss(
     latent: &Latent,
     action: Tensor<2>,
     next_latent: &Latent,
+    gradient: DynamicsGradient,
 ) -> Tensor<1> {
-    // (5): sg(z_{c,t}), sg(z_{nc,t}) as inputs
-    let prediction = dynamics.forward(
-        latent.z_c.clone().detach(),
-        latent.z_nc.clone().detach(),
-        action,
-    );
+    // (5): sg(z_{c,t}), sg(z_{nc,t}) as inputs (or z_{c,t}, z_{nc,t} through the inputs)
+    let (z_c, z_nc) = (latent.z_c.clone(), latent.z_nc.clone());
+    let prediction = match gradient {
+        DynamicsGradient::Detached => dynamics.forward(z_c.detach(), z_nc.detach(), action),
+        DynamicsGradient::ThroughInputs => dynamics.forward(z_c, z_nc, action),
+    };
     // (5): sg(z_{c,t+1}), sg(z_{nc,t+1}) as targets
     let target = Tensor::cat(
         vec![

@@ -137,3 +137,16 @@ fn counts_snapshot_merge_and_both_staleness_policies() {
     assert_eq!(rebuilt.count(&[7.0, 7.0]), 1.0);
     assert_eq!(rebuilt.count(&[0.1, 0.9]), 0.0);
 }
+
+#[test]
+fn count_proposals_scaled_into_the_box_keep_their_direction() {
+    use csr_agent::counts::scale_into_box;
+    // (30, -12) against a bound of 10: factor 1/3, so (10, -4); clipping would give (10, -10).
+    let mut offset = [30.0f32, -12.0];
+    scale_into_box(&mut offset, 10.0);
+    assert_eq!(offset, [10.0, -4.0]);
+    // Already inside: unchanged.
+    let mut inside = [3.0f32, -9.5];
+    scale_into_box(&mut inside, 10.0);
+    assert_eq!(inside, [3.0, -9.5]);
+}

@@ -199,6 +199,27 @@ fn a_step_on_l_dyn_alone_leaves_the_encoders_unchanged() {
 }
 
 #[test]
+fn l_dyn_through_its_inputs_moves_phi_c_and_dyn_coef_scales_it() {
+    use csr_config::DynamicsGradient;
+    let through = |dyn_coef: f32| RepresentationConfig {
+        dyn_gradient: DynamicsGradient::ThroughInputs,
+        ..only(0.0, dyn_coef, 0.0, 0.0)
+    };
+    let (repr, losses, before) = step(&through(1.0));
+    assert!(losses.dynamics.unwrap().is_finite());
+    assert_ne!(
+        before.causal,
+        repr.causal_encoder_bytes().unwrap(),
+        "L_dyn through its inputs must move phi_c"
+    );
+    assert_ne!(before.dynamics, repr.to_bytes().unwrap().1);
+    // Adam normalises the gradient's scale away, so dyn_coef shows in the loss it reports
+    // scaled into L_repr: the total is dyn_coef * L_dyn.
+    let (_, scaled, _) = step(&through(3.0));
+    assert!((scaled.total - 3.0 * scaled.dynamics.unwrap()).abs() < 1e-3 * scaled.total.abs());
+}
+
+#[test]
 fn a_step_on_l_rec_alone_changes_the_encoders() {
     let (repr, losses, before) = step(&only(1.0, 0.0, 0.0, 0.0));
     assert!(losses.reconstruction.unwrap() > 0.0);

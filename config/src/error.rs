@@ -31,4 +31,12 @@ pub enum ConfigError {
         /// What is wrong with the value.
         reason: String,
     },
+    /// A `--set section.key=value` override that is not of that form.
+    #[error("invalid --set {assignment}: {reason}")]
+    Override {
+        /// The override as given.
+        assignment: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }

@@ -37,7 +37,8 @@ use serde::{Deserialize, Serialize};
 
 pub use error::ConfigError;
 pub use sections::{
-    CountStaleness, ExplorationConfig, HierarchyConfig, LearnerConfig, RepresentationConfig,
+    CountBound, CountStaleness, DynamicsGradient, ExplorationConfig, HierarchyConfig,
+    IntrinsicReward, LearnerConfig, RepresentationConfig, StabilitySampling, SubgoalSpace,
     TaskConfig, Td3Config,
 };
 
@@ -73,12 +74,41 @@ pub struct Config {
 impl Config {
     /// Reads, parses and validates a TOML config file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        Self::load_with_overrides(path, &[])
+    }
+
+    /// Reads a TOML config file, applies `overrides` (`section.key=value`, in order, each as
+    /// `--set` gives it) and validates the result; errors name the file, and an override's
+    /// error names its key.
+    pub fn load_with_overrides(
+        path: impl AsRef<Path>,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             file: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let origin = path.display().to_string();
+        if overrides.is_empty() {
+            // Straight from the text, so that parse errors keep their line and column.
+            return Self::from_toml_str(&text, &origin);
+        }
+        let mut table: toml::Table = toml::from_str(&text).map_err(|err| ConfigError::Parse {
+            file: origin.clone(),
+            message: err.to_string(),
+        })?;
+        for assignment in overrides {
+            apply_override(&mut table, assignment)?;
+        }
+        let origin = format!("{origin} with --set {}", overrides.join(" --set "));
+        let config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|err: toml::de::Error| ConfigError::Parse {
+                file: origin.clone(),
+                message: err.to_string(),
+            })?;
+        Self::validated(config, &origin)
     }
 
     /// Parses and validates TOML text; `origin` names the file in errors.
@@ -87,6 +117,11 @@ impl Config {
             file: origin.to_string(),
             message: err.to_string(),
         })?;
+        Self::validated(config, origin)
+    }
+
+    /// `config` if it passes every value check; `origin` names the file in errors.
+    fn validated(config: Config, origin: &str) -> Result<Self, ConfigError> {
         config
             .validate()
             .map_err(|(key, reason)| ConfigError::Invalid {
@@ -101,4 +136,36 @@ impl Config {
     pub fn to_toml_string(&self) -> String {
         toml::to_string_pretty(self).expect("a validated Config always serialises to TOML")
     }
+}
+
+/// Sets `section.key = value` in a parsed config table. The value is read as a TOML value
+/// (`0.5`, `true`, `"xy"`), or taken as a string when it is not one (`xy`).
+fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ConfigError> {
+    let refuse = |reason: &str| ConfigError::Override {
+        assignment: assignment.to_string(),
+        reason: reason.to_string(),
+    };
+    let (key, raw) = assignment
+        .split_once('=')
+        .ok_or_else(|| refuse("expected section.key=value"))?;
+    let (section, name) = key
+        .trim()
+        .split_once('.')
+        .ok_or_else(|| refuse("the key must be section.key, e.g. td3.actor_lr"))?;
+    if section.is_empty() || name.is_empty() || name.contains('.') {
+        return Err(refuse("the key must be section.key, e.g. td3.actor_lr"));
+    }
+    let raw = raw.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+    let entry = table
+        .entry(section.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let toml::Value::Table(keys) = entry else {
+        return Err(refuse(&format!("`{section}` is not a section")));
+    };
+    keys.insert(name.to_string(), value);
+    Ok(())
 }

@@ -40,6 +40,12 @@ pub struct HierarchyConfig {
     /// Candidate subgoals tried by the off-policy correction: the stored one, the achieved
     /// displacement `phi_c(s_{t+H}) - phi_c(s_t)`, and the rest drawn around the latter.
     pub correction_candidates: usize,
+    /// Hindsight goals for the high level (not in the paper; 0 is off): each high-level
+    /// transition is stored this many more times with its goal replaced by the robot's xy at
+    /// the end of a segment at or after it (HER's "future" strategy, whose paper uses 4), with
+    /// reward 1 and a terminal flag when the segment came within the task's success radius of
+    /// that goal. Maze tasks only.
+    pub hindsight_goals: usize,
 }
 
 impl Default for HierarchyConfig {
@@ -49,6 +55,7 @@ impl Default for HierarchyConfig {
             subgoal_range: 10.0,
             off_policy_correction: false,
             correction_candidates: 10,
+            hindsight_goals: 0,
         }
     }
 }
@@ -83,9 +90,12 @@ pub struct Td3Config {
     pub low_buffer_size: usize,
     /// Capacity of the high-level replay buffer (transitions).
     pub high_buffer_size: usize,
-    /// Low-level gradient updates per low-level environment step of an episode.
+    /// Low-level gradient updates per received environment step: the learner's rate limiter
+    /// holds the run to this ratio (actors wait when they run ahead of it). 0 disables the
+    /// limiter (and the updates).
     pub low_updates_per_step: f32,
-    /// High-level gradient updates per low-level environment step (HRAC: one per 10 steps).
+    /// High-level gradient updates per received environment step (HRAC: one per 10 steps),
+    /// kept exact over the run: fractions carry over from one round to the next.
     pub high_updates_per_step: f32,
     /// Environment steps with uniformly random actions before the policies act.
     pub warmup_steps: u64,
@@ -118,6 +128,12 @@ impl Default for Td3Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RepresentationConfig {
+    /// What the subgoal space is: `learned` (phi_c, the paper) or `xy` (the robot's x and y,
+    /// the first two observation numbers of the maze tasks, with everything else unchanged: the
+    /// representation still trains, but subgoals, low-level rewards, counts and RND live in xy).
+    /// `xy` is a debugging switch: if the low level cannot reach xy subgoals, the fault is not
+    /// in the representation.
+    pub subgoal_space: SubgoalSpace,
     /// Split the latent space into z_c and z_nc with the factorisation of eq. (3). `false` is the
     /// ablation with one undivided latent (no causal mask; the subgoal space is its first
     /// `causal_dim` dimensions).
@@ -135,6 +151,11 @@ pub struct RepresentationConfig {
     pub dynamics_lr: f64,
     /// Coefficient of L_dyn (Table II: 1).
     pub dyn_coef: f32,
+    /// Where L_dyn's gradients go: `detached` (eq. 5 as printed: stop-gradients on every
+    /// latent, so L_dyn trains the dynamics model only and `dyn_coef` cannot move phi_c) or
+    /// `through-inputs` (the inputs z_t carry gradients into the encoders, the targets z_{t+1}
+    /// stay detached).
+    pub dyn_gradient: DynamicsGradient,
     /// Coefficient c of L_rec in eq. (6) (Table II: 2). 0 disables the term.
     pub rec_coef: f32,
     /// Coefficient alpha of L_nce in eq. (10) (Table III: 5 on AntMaze-U, 0.1 or 1 elsewhere).
@@ -151,6 +172,11 @@ pub struct RepresentationConfig {
     pub stb_coef: f32,
     /// Fraction of buffer states with the lowest L_nce that form the priority set (paper: 30%).
     pub priority_fraction: f32,
+    /// How L_stb draws from the priority set and the start set: `union` (uniform over both
+    /// sets together; the priority set is ranked from a sample, so start states dominate) or
+    /// `paper-proportions` (each draw from the priority set with the probability that a
+    /// priority set of `priority_fraction` of all stored states would give).
+    pub stability_sampling: StabilitySampling,
     /// Update the representation every f episodes (Table II: 100).
     pub update_every_episodes: u64,
     /// Gradient steps of L_repr in one representation update round.
@@ -168,6 +194,7 @@ pub struct RepresentationConfig {
 impl Default for RepresentationConfig {
     fn default() -> Self {
         Self {
+            subgoal_space: SubgoalSpace::Learned,
             causal: true,
             causal_dim: 2,
             non_causal_dim: 10,
@@ -175,6 +202,7 @@ impl Default for RepresentationConfig {
             encoder_lr: 1e-4,
             dynamics_lr: 2e-4,
             dyn_coef: 1.0,
+            dyn_gradient: DynamicsGradient::Detached,
             rec_coef: 2.0,
             nce_coef: 5.0,
             nce_offset: 0.1,
@@ -183,6 +211,7 @@ impl Default for RepresentationConfig {
             nce_negatives: 32,
             stb_coef: 0.1,
             priority_fraction: 0.3,
+            stability_sampling: StabilitySampling::Union,
             update_every_episodes: 100,
             updates_per_round: 100,
             batch_size: 128,
@@ -191,6 +220,58 @@ impl Default for RepresentationConfig {
             token_hidden: 32,
         }
     }
+}
+
+/// Where the gradients of L_dyn go (`representation.dyn_gradient`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DynamicsGradient {
+    /// Stop-gradients on every latent input and target (eq. 5 as printed).
+    Detached,
+    /// Gradients into the encoders through the predicted side; targets detached.
+    ThroughInputs,
+}
+
+/// How L_stb draws its states (`representation.stability_sampling`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StabilitySampling {
+    /// Uniformly over the union of the ranked priority sample and the start set.
+    Union,
+    /// Each draw from the priority set with the share a full-size priority set would have.
+    PaperProportions,
+}
+
+/// What the subgoal space is (`representation.subgoal_space`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SubgoalSpace {
+    /// `phi_c(s)`, the learned causal representation (section IV-A).
+    Learned,
+    /// The robot's x and y: the first two numbers of every maze task's observation.
+    Xy,
+}
+
+/// Which intrinsic reward the high level learns from (`exploration.intrinsic_reward`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntrinsicReward {
+    /// The actor's r_int at collection time, summed into the stored high-level reward.
+    Frozen,
+    /// r_int of each sampled segment's states under the learner's current RND and subgoal space.
+    Recomputed,
+}
+
+/// How a count-based subgoal beyond the subgoal bound is brought within it
+/// (`exploration.count_bound`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CountBound {
+    /// Clip each coordinate to `[-subgoal_range, subgoal_range]`, like every subgoal.
+    Clip,
+    /// Scale the offset by `subgoal_range / max |offset_i|` when that is below 1: the same
+    /// direction, on the box.
+    Scale,
 }
 
 /// How the count grid follows a representation update (phi_c moves the cells under the counts).
@@ -217,6 +298,13 @@ pub struct ExplorationConfig {
     pub rnd_updates_per_round: usize,
     /// Threshold r_max of the intrinsic reward (Table II: 0.8).
     pub intrinsic_reward_max: f32,
+    /// Weight of r_int in the high-level reward `R = sum r + w * sum r_int` (the paper: 1).
+    pub intrinsic_reward_scale: f32,
+    /// Which r_int the high level learns from: `frozen` (the actor's value when the step was
+    /// collected, kept in the replay for the whole run) or `recomputed` (each sampled segment's
+    /// states scored by the learner's current predictor and subgoal space, so novelty that has
+    /// worn off stops paying; the high-level replay then keeps every segment's states).
+    pub intrinsic_reward: IntrinsicReward,
     /// Width of the two hidden layers of the RND networks (appendix A.5: 128).
     pub rnd_hidden: usize,
     /// Output dimension of the RND predictor and target.
@@ -231,6 +319,10 @@ pub struct ExplorationConfig {
     pub count_extension: f32,
     /// Probability p of count-based subgoal selection (Table II: 0.3).
     pub count_probability: f32,
+    /// How an eq. (13) proposal beyond `hierarchy.subgoal_range` is brought within it: `clip`
+    /// each coordinate (bends its direction towards the box's corners), or `scale` the whole
+    /// offset down to the box along its direction.
+    pub count_bound: CountBound,
     /// What happens to the counts when phi_c is updated.
     pub count_staleness: CountStaleness,
     /// Multiplier of every count after a representation update, for `count_staleness = "decay"`.
@@ -245,6 +337,8 @@ impl Default for ExplorationConfig {
             rnd_update_every_episodes: 50,
             rnd_updates_per_round: 50,
             intrinsic_reward_max: 0.8,
+            intrinsic_reward_scale: 1.0,
+            intrinsic_reward: IntrinsicReward::Frozen,
             rnd_hidden: 128,
             rnd_output_dim: 16,
             count: true,
@@ -252,6 +346,7 @@ impl Default for ExplorationConfig {
             count_distance: 10.0,
             count_extension: 3.0,
             count_probability: 0.3,
+            count_bound: CountBound::Clip,
             count_staleness: CountStaleness::ReEmbed,
             count_decay: 0.5,
         }
@@ -266,8 +361,6 @@ pub struct LearnerConfig {
     pub seed: u64,
     /// Stop after this many environment steps (all actors together); 0 means no limit.
     pub total_env_steps: u64,
-    /// Rate limiter: gradient updates (of the low level) per received environment step.
-    pub updates_per_env_step: f32,
     /// Rate limiter margin: how many environment steps actors may run ahead of the ratio before
     /// they are throttled (each may then finish the episode it started). It bounds the data in
     /// flight and so the policy lag: two episodes keeps two actors busy while the learner trains
@@ -288,7 +381,6 @@ impl Default for LearnerConfig {
         Self {
             seed: 0,
             total_env_steps: 0,
-            updates_per_env_step: 1.0,
             rate_margin_steps: 1_000,
             eval_every_steps: 50_000,
             eval_episodes: 10,

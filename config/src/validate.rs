@@ -1,6 +1,6 @@
 //! Value checks that TOML types cannot express. Each failure names the dotted key.
 
-use crate::{Config, SCHEMA_VERSION};
+use crate::{Config, SCHEMA_VERSION, SubgoalSpace};
 
 /// A failed check: the dotted key and what is wrong with its value.
 pub(crate) type Invalid = (String, String);
@@ -96,6 +96,15 @@ impl Config {
 
         let r = &self.representation;
         at_least_one("representation.causal_dim", r.causal_dim as u64)?;
+        if r.subgoal_space == SubgoalSpace::Xy && r.causal_dim != 2 {
+            return Err(fail(
+                "representation.causal_dim",
+                format!(
+                    "must be 2 with representation.subgoal_space = \"xy\", got {}",
+                    r.causal_dim
+                ),
+            ));
+        }
         if r.causal && r.non_causal_dim == 0 {
             return Err(fail(
                 "representation.non_causal_dim",
@@ -147,6 +156,10 @@ impl Config {
             "exploration.intrinsic_reward_max",
             e.intrinsic_reward_max.into(),
         )?;
+        non_negative(
+            "exploration.intrinsic_reward_scale",
+            e.intrinsic_reward_scale.into(),
+        )?;
         at_least_one("exploration.rnd_hidden", e.rnd_hidden as u64)?;
         at_least_one("exploration.rnd_output_dim", e.rnd_output_dim as u64)?;
         positive("exploration.count_cell_size", e.count_cell_size.into())?;
@@ -156,10 +169,6 @@ impl Config {
         unit_interval("exploration.count_decay", e.count_decay.into())?;
 
         let l = &self.learner;
-        non_negative(
-            "learner.updates_per_env_step",
-            l.updates_per_env_step.into(),
-        )?;
         // With no margin, a learner that has paid for every step received grants no credit.
         at_least_one("learner.rate_margin_steps", l.rate_margin_steps)?;
         at_least_one("learner.eval_every_steps", l.eval_every_steps)?;

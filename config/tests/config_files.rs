@@ -144,3 +144,71 @@ fn a_missing_file_is_named() {
         .to_string();
     assert!(message.contains("/nonexistent/csr.toml"), "{message}");
 }
+
+#[test]
+fn every_ablation_config_loads_and_trains_antmaze_u() {
+    let mut seen = 0;
+    for entry in std::fs::read_dir(configs_dir().join("ablations")).unwrap() {
+        let path = entry.unwrap().path();
+        let config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(config.task.name, "antmaze-u", "{}", path.display());
+        seen += 1;
+    }
+    assert!(seen >= 4, "the ablations of the README's table");
+}
+
+#[test]
+fn xy_subgoals_need_a_two_dimensional_subgoal_space() {
+    let text = antmaze_u_text()
+        .replace("subgoal_space = \"learned\"", "subgoal_space = \"xy\"")
+        .replace("causal_dim = 2", "causal_dim = 3");
+    let message = Config::from_toml_str(&text, "xy.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("representation.causal_dim"), "{message}");
+    let bad_mode = antmaze_u_text().replace(
+        "intrinsic_reward = \"frozen\"",
+        "intrinsic_reward = \"stale\"",
+    );
+    let message = Config::from_toml_str(&bad_mode, "mode.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("intrinsic_reward"), "{message}");
+}
+
+#[test]
+fn overrides_set_keys_and_name_the_bad_ones() {
+    let file = configs_dir().join("antmaze-u.toml");
+    let set = |overrides: &[&str]| {
+        let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Config::load_with_overrides(&file, &overrides)
+    };
+    let config = set(&[
+        "td3.actor_lr=0.0003",
+        "representation.subgoal_space=xy",
+        "exploration.rnd = false",
+    ])
+    .unwrap();
+    assert_eq!(config.td3.actor_lr, 0.0003);
+    assert_eq!(
+        config.representation.subgoal_space,
+        csr_config::SubgoalSpace::Xy
+    );
+    assert!(!config.exploration.rnd);
+    // Later overrides win.
+    assert_eq!(set(&["td3.tau=0.1", "td3.tau=0.2"]).unwrap().td3.tau, 0.2);
+
+    let unknown = set(&["td3.actor_rate=1"]).unwrap_err().to_string();
+    assert!(
+        unknown.contains("actor_rate") && unknown.contains("--set"),
+        "{unknown}"
+    );
+    let impossible = set(&["td3.actor_lr=-1"]).unwrap_err().to_string();
+    assert!(impossible.contains("td3.actor_lr"), "{impossible}");
+    let wrong_type = set(&["td3.batch_size=big"]).unwrap_err().to_string();
+    assert!(wrong_type.contains("batch_size"), "{wrong_type}");
+    for malformed in ["td3.actor_lr", "actor_lr=1", "td3.a.b=1", ".x=1"] {
+        let message = set(&[malformed]).unwrap_err().to_string();
+        assert!(message.contains(malformed), "{message}");
+    }
+}

@@ -50,8 +50,8 @@ impl LowLevelBatch {
             .sample_into(size, rng, &mut self.raw)
             .map_err(|e| AgentError::Shape(e.to_string()))?;
         let obs_dim = replay.spec().obs_dim;
-        let z = representation.encode_causal(&self.raw.obs)?;
-        let z_next = representation.encode_causal(&self.raw.next_obs)?;
+        let z = representation.encode_subgoals(&self.raw.obs)?;
+        let z_next = representation.encode_subgoals(&self.raw.next_obs)?;
         let k = self.subgoal_dim;
         self.next_subgoal.clear();
         for (row, reward) in self.raw.reward.iter_mut().enumerate() {
@@ -83,6 +83,56 @@ impl LowLevelBatch {
             reward: &self.raw.reward,
             next_obs: &self.next_obs,
             done: &self.raw.done,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::{ReplaySpec, Transition};
+    use csr_agent::device::Backend;
+    use csr_config::{RepresentationConfig, SubgoalSpace};
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+
+    #[test]
+    fn low_level_rewards_and_next_subgoals_by_hand() {
+        // The xy subgoal space makes phi_c(s) = s[..2], so every number can be written down.
+        // s_t = (1, 2, 7), s_{t+1} = (2, 4, 7), sg_t = (3, 1):
+        // sg_{t+1} = sg_t + z_t - z_{t+1} = (3 + 1 - 2, 1 + 2 - 4) = (2, -1),
+        // r_t = -||(2, -1)|| = -sqrt(5).
+        let config = RepresentationConfig {
+            subgoal_space: SubgoalSpace::Xy,
+            ..RepresentationConfig::default()
+        };
+        let representation = Representation::new(&config, 20, 3, 1, Backend::Flex, 0);
+        let spec = ReplaySpec {
+            obs_dim: 3,
+            action_dim: 1,
+            extra_dim: 2,
+            capacity: 4,
+        };
+        let mut replay = ReplayBuffer::new(spec);
+        replay.push(&Transition {
+            obs: &[1.0, 2.0, 7.0],
+            action: &[0.5],
+            reward: 0.0,
+            next_obs: &[2.0, 4.0, 7.0],
+            done: false,
+            extra: &[3.0, 1.0],
+        });
+        let mut batch = LowLevelBatch::new(&spec);
+        let mut rng = StdRng::seed_from_u64(0);
+        batch.sample(&replay, &representation, 3, &mut rng).unwrap();
+        let td3 = batch.td3();
+        assert_eq!(td3.reward.len(), 3);
+        for row in 0..3 {
+            assert!((td3.reward[row] + 5f32.sqrt()).abs() < 1e-6);
+            assert_eq!(&td3.obs[row * 5..][..5], &[1.0, 2.0, 7.0, 3.0, 1.0]);
+            assert_eq!(&td3.next_obs[row * 5..][..5], &[2.0, 4.0, 7.0, 2.0, -1.0]);
+            assert_eq!(td3.action[row], 0.5);
+            assert_eq!(td3.done[row], 0.0, "low-level transitions never end");
         }
     }
 }

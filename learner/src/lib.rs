@@ -18,14 +18,17 @@
 
 pub mod assembly;
 pub mod checkpoint;
+pub mod diagnostics;
 mod error;
 pub mod hierarchy;
+pub mod intrinsic;
 pub mod metrics;
 pub mod node;
 pub mod off_policy_correction;
 pub mod progress;
 pub mod rate_limiter;
 pub mod replay;
+pub mod segment;
 pub mod trainer;
 pub mod transitions;
 

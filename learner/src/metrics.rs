@@ -32,6 +32,13 @@
 //! | `losses/dyn_loss`, `losses/rec_loss` | the terms of the causal loss L_cau = L_dyn + c L_rec (eq. 6) | eq. 5; eq. 4 |
 //! | `losses/nce_loss`, `losses/stb_loss` | InfoNCE and stability regularisers | eq. 7; eq. 9 |
 //! | `losses/rnd_loss` | RND predictor loss | E‖ψ_pre(φ_c(s)) − ψ_tar(φ_c(s))‖² (eq. 12) |
+//! | `losses/high_recomputed_intrinsic` | mean r_int added per high-level transition at sample time (`intrinsic_reward = "recomputed"`) | w Σ_{i=1..k} r_int(s_{t+i}) |
+//! | `losses/high_relabelled_fraction` | share of high-level rows the off-policy correction changed | |
+//! | `diagnostics/subgoal_reach_rate` | share of the round's segments that ended within 1 of their target in the subgoal space | ‖z_s + sg_s − z_e‖ ≤ 1 |
+//! | `diagnostics/subgoal_offset`, `diagnostics/subgoal_distance_left` | mean ‖sg_s‖ asked and mean distance left at the segment's end | ‖sg_s‖; ‖z_s + sg_s − z_e‖ |
+//! | `diagnostics/subgoal_on_bound` | share of high-level actions with a coordinate on the subgoal bound | max_i \|sg_i\| = range |
+//! | `diagnostics/high_external_reward`, `diagnostics/high_intrinsic_reward` | the high-level reward per segment split into its parts, as collected | Σ r_t; Σ r_int,t |
+//! | `diagnostics/phi_to_xy_r2`, `diagnostics/xy_to_phi_r2` | R² of the best affine map from φ_c(s) to the robot's xy and back, over 4,096 stored states (maze tasks) | 1 − SS_res / SS_tot |
 //! | `actor/<id>/steps_per_second` | env steps per second of one actor | ΔE_id / Δt |
 //! | `learner/updates_per_second` | low-level gradient updates per second | ΔU / Δt |
 //! | `learner/policy_version` | version of the latest broadcast weights | |

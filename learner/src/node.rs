@@ -310,6 +310,9 @@ impl<'a> Learner<'a> {
         for (term, value) in &report.losses {
             metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
         }
+        for (term, value) in &report.diagnostics {
+            metrics.scalar(&keys::diagnostic(term), step, f64::from(*value))?;
+        }
         self.updates_since.1 += report.low_updates + report.high_updates;
         if report.changed_weights() {
             let bundle = self.trainer.bundle()?;

@@ -31,7 +31,7 @@
 
 use thiserror::Error;
 
-/// Parameters of a [`RateLimiter`] (from `learner.updates_per_env_step`,
+/// Parameters of a [`RateLimiter`] (from `td3.low_updates_per_step`,
 /// `learner.rate_margin_steps` and `td3.warmup_steps`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RateLimit {

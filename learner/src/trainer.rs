@@ -10,17 +10,22 @@ use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::td3::{ActionBounds, Batch as Td3Batch, Td3};
-use csr_config::Config;
+use csr_config::{Config, IntrinsicReward};
 use csr_protocol::{Bundle, Shapes};
+use csr_tasks::{TaskName, TaskOptions};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
+use crate::LearnerError;
 use crate::assembly::Episode;
+use crate::diagnostics::{SubgoalStats, affine_r2};
 use crate::hierarchy::LowLevelBatch;
-use crate::off_policy_correction::{OffPolicyCorrection, Segment};
+use crate::intrinsic;
+use crate::off_policy_correction::OffPolicyCorrection;
 use crate::rate_limiter::{RateLimit, RateLimiter};
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
-use crate::transitions::{push_high_level, push_low_level};
+use crate::segment::Segment;
+use crate::transitions::{HighLevelRule, Hindsight, push_high_level, push_low_level};
 
 /// Losses and counts of one update round, for the metrics (`losses/...`).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -35,12 +40,41 @@ pub struct RoundReport {
     pub representation_updated: bool,
     /// Whether RND was updated this round.
     pub rnd_updated: bool,
+    /// `(key, value)` pairs for `diagnostics/...`, every representation round
+    /// ([`crate::diagnostics`]).
+    pub diagnostics: Vec<(&'static str, f32)>,
 }
 
 impl RoundReport {
     /// Whether anything changed, so that a new bundle is due.
     pub fn changed_weights(&self) -> bool {
         self.low_updates + self.high_updates > 0 || self.representation_updated || self.rnd_updated
+    }
+}
+
+/// Stored states sampled for the phi_c-xy R^2 of each representation round.
+const DIAGNOSTIC_STATES: usize = 4096;
+
+/// How many high-level updates a round owes: `high_updates_per_step / low_updates_per_step`
+/// of the low-level updates it runs, with the fraction left over carried to the next round, so
+/// that over a run the high level gets exactly its share (short episodes included).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct HighLevelSchedule {
+    carry: f64,
+}
+
+impl HighLevelSchedule {
+    /// The high-level updates owed alongside `low_owed` low-level ones.
+    pub fn owed(&mut self, low_owed: u64, td3: &csr_config::Td3Config) -> u64 {
+        if td3.low_updates_per_step <= 0.0 {
+            return 0;
+        }
+        let share = f64::from(td3.high_updates_per_step) / f64::from(td3.low_updates_per_step);
+        self.carry += low_owed as f64 * share;
+        // A hair of tolerance, so that 10 rounds of 0.1 make 1 despite rounding.
+        let owed = (self.carry + 1e-9).floor();
+        self.carry -= owed;
+        owed as u64
     }
 }
 
@@ -70,22 +104,37 @@ pub struct Trainer {
     representation: Representation,
     rnd: Rnd,
     counts: VisitCounts,
+    /// The segment layout the high-level replay keeps, when the correction or the recomputed
+    /// intrinsic reward needs it.
+    segment: Option<Segment>,
+    /// Whether the high level's r_int is recomputed at sample time ([`crate::intrinsic`]).
+    recompute_intrinsic: bool,
     /// HIRO's relabelling of high-level actions, when `hierarchy.off_policy_correction` is on.
     correction: Option<OffPolicyCorrection>,
+    /// Hindsight goals for the high level, when `hierarchy.hindsight_goals` > 0.
+    hindsight: Option<Hindsight>,
     low_replay: ReplayBuffer,
     high_replay: ReplayBuffer,
     store: EpisodeStore,
     rate: RateLimiter,
+    high_schedule: HighLevelSchedule,
     rng: StdRng,
     low_batch: LowLevelBatch,
     high_batch: Batch,
+    /// How the subgoals of the episodes since the last representation round fared.
+    subgoal_stats: SubgoalStats,
+    /// Whether observations start with the robot's xy (maze tasks), for the phi_c-xy R^2.
+    observes_xy: bool,
     episodes: u64,
     version: u64,
 }
 
 impl Trainer {
     /// Fresh networks and empty buffers for a run of `config` on a task of `shapes`.
-    pub fn new(config: &Config, shapes: Shapes) -> Result<Self, AgentError> {
+    ///
+    /// # Errors
+    /// [`LearnerError::Task`] when the config names no known task.
+    pub fn new(config: &Config, shapes: Shapes) -> Result<Self, LearnerError> {
         let backend = Backend::default();
         let seed = config.learner.seed;
         let (obs, act, goal, sub) = (
@@ -102,23 +151,43 @@ impl Trainer {
             capacity: config.td3.low_buffer_size,
         };
         let low_bounds = ActionBounds::symmetric(act, 1.0);
-        let correction = config.hierarchy.off_policy_correction.then(|| {
-            let segment = Segment {
+        let exploration = &config.exploration;
+        let recompute_intrinsic =
+            exploration.rnd && exploration.intrinsic_reward == IntrinsicReward::Recomputed;
+        let segment =
+            (config.hierarchy.off_policy_correction || recompute_intrinsic).then_some(Segment {
                 interval: config.hierarchy.subgoal_interval,
                 obs_dim: obs,
                 action_dim: act,
-            };
-            let candidates = config.hierarchy.correction_candidates;
-            OffPolicyCorrection::new(segment, candidates, range, low_bounds.clone())
-        });
+            });
+        let correction = segment
+            .filter(|_| config.hierarchy.off_policy_correction)
+            .map(|segment| {
+                let candidates = config.hierarchy.correction_candidates;
+                OffPolicyCorrection::new(segment, candidates, range, low_bounds.clone())
+            });
         let high_spec = ReplaySpec {
             obs_dim: obs + goal,
             action_dim: sub,
-            extra_dim: correction.as_ref().map_or(0, |c| c.segment().width()),
+            extra_dim: segment.map_or(0, |s| s.width()),
             capacity: config.td3.high_buffer_size,
         };
+        let hindsight = match config.hierarchy.hindsight_goals {
+            0 => None,
+            copies => {
+                let options = TaskOptions {
+                    distractors: config.task.distractors,
+                    ..TaskOptions::default()
+                };
+                let spec = csr_tasks::spec(&config.task.name, &options)?;
+                Some(Hindsight {
+                    copies,
+                    success_radius: spec.success_radius as f32,
+                })
+            }
+        };
         let rate = RateLimiter::new(RateLimit {
-            updates_per_env_step: config.learner.updates_per_env_step,
+            updates_per_env_step: config.td3.low_updates_per_step,
             margin_steps: config.learner.rate_margin_steps,
             warmup_steps: config.td3.warmup_steps,
         })
@@ -142,13 +211,22 @@ impl Trainer {
             ),
             rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
             counts: VisitCounts::new(sub, config.exploration.count_cell_size),
+            segment,
+            recompute_intrinsic,
             correction,
+            hindsight,
             low_batch: LowLevelBatch::new(&low_spec),
+            subgoal_stats: SubgoalStats::default(),
+            observes_xy: shapes
+                .task
+                .parse::<TaskName>()
+                .is_ok_and(|task| task.maze().is_some()),
             high_batch: Batch::new(&high_spec),
             low_replay: ReplayBuffer::new(low_spec),
             high_replay: ReplayBuffer::new(high_spec),
             store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
             rate,
+            high_schedule: HighLevelSchedule::default(),
             rng: StdRng::seed_from_u64(seed + 4),
             episodes: 0,
             version: 0,
@@ -196,11 +274,23 @@ impl Trainer {
     /// representation's episode store, and the visit counts under the current `phi_c`.
     pub fn ingest(&mut self, episode: &Episode) -> Result<(), AgentError> {
         push_low_level(episode, &mut self.low_replay);
-        let segment = self.correction.as_ref().map(|c| c.segment());
-        push_high_level(episode, self.shapes.obs_dim, segment, &mut self.high_replay);
-        let visited = &episode.observations[self.shapes.obs_dim..];
-        self.counts
-            .record_rows(&self.representation.encode_causal(visited)?);
+        let intrinsic_weight = if self.recompute_intrinsic {
+            0.0
+        } else {
+            self.config.exploration.intrinsic_reward_scale
+        };
+        let rule = HighLevelRule {
+            obs_dim: self.shapes.obs_dim,
+            segment: self.segment.as_ref(),
+            intrinsic_weight,
+            hindsight: self.hindsight,
+        };
+        push_high_level(episode, &rule, &mut self.rng, &mut self.high_replay);
+        let z = self.representation.encode_subgoals(&episode.observations)?;
+        let dim = self.shapes.subgoal_dim;
+        self.counts.record_rows(&z[dim..]);
+        self.subgoal_stats
+            .add_episode(episode, &z, dim, self.config.hierarchy.subgoal_range);
         self.store.push(StoredEpisode {
             observations: episode.observations.clone(),
             actions: episode.actions.clone(),
@@ -211,19 +301,15 @@ impl Trainer {
     }
 
     /// The updates due after an episode (Algorithm 1, lines 16-22): the TD3 updates the rate
-    /// limiter owes (high level in proportion `high_updates_per_step / low_updates_per_step`),
+    /// limiter owes (high level in proportion `high_updates_per_step / low_updates_per_step`,
+    /// [`HighLevelSchedule`]),
     /// the representation every `f` episodes (then the counts follow `phi_c`), RND every
     /// `f_R` episodes. Bumps the version when any weight changed.
     pub fn train_round(&mut self) -> Result<RoundReport, AgentError> {
         let mut report = RoundReport::default();
         let owed = self.rate.updates_owed();
         let td3 = &self.config.td3;
-        let high_share = if td3.low_updates_per_step > 0.0 {
-            td3.high_updates_per_step / td3.low_updates_per_step
-        } else {
-            0.0
-        };
-        let high_owed = (owed as f32 * high_share).round() as u64;
+        let high_owed = self.high_schedule.owed(owed, td3);
         let batch_size = td3.batch_size;
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
         if owed > 0 && !self.low_replay.is_empty() {
@@ -246,17 +332,28 @@ impl Trainer {
             q.push_to("low_q_values", &mut report.losses);
         }
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
+        let mut intrinsic = Mean::default();
         let mut relabelled = 0;
         if high_owed > 0 && !self.high_replay.is_empty() {
             for _ in 0..high_owed {
                 self.high_replay
                     .sample_into(batch_size, &mut self.rng, &mut self.high_batch)
                     .expect("the buffer is not empty");
+                if let (true, Some(segment)) = (self.recompute_intrinsic, &self.segment) {
+                    let (representation, rnd) = (&self.representation, &self.rnd);
+                    intrinsic.add(intrinsic::add_recomputed(
+                        &mut self.high_batch,
+                        segment,
+                        self.config.exploration.intrinsic_reward_scale,
+                        |states| representation.encode_subgoals(states),
+                        |z| rnd.intrinsic_reward(z),
+                    )?);
+                }
                 if let Some(correction) = &self.correction {
                     let (representation, low) = (&self.representation, &self.low);
                     relabelled += correction.relabel(
                         &mut self.high_batch,
-                        |states| representation.encode_causal(states),
+                        |states| representation.encode_subgoals(states),
                         |inputs| low.act_batch(inputs),
                         &mut self.rng,
                     )?;
@@ -278,6 +375,7 @@ impl Trainer {
                 let share = relabelled as f32 / (high_owed as usize * batch_size) as f32;
                 report.losses.push(("high_relabelled_fraction", share));
             }
+            intrinsic.push_to("high_recomputed_intrinsic", &mut report.losses);
             critic.push_to("high_critic_loss", &mut report.losses);
             actor.push_to("high_actor_loss", &mut report.losses);
             q.push_to("high_q_values", &mut report.losses);
@@ -336,6 +434,23 @@ impl Trainer {
                 representation.embed_visited(store)
             });
         report.representation_updated = true;
+        self.subgoal_stats.drain_into(&mut report.diagnostics);
+        if self.observes_xy {
+            let states = self
+                .store
+                .sample_transitions(DIAGNOSTIC_STATES, &mut self.rng)
+                .observations;
+            let z = self.representation.encode_causal(&states)?;
+            let xy = csr_agent::subgoal_space::xy_rows(&states, self.shapes.obs_dim)?;
+            let dim = self.config.representation.causal_dim;
+            for (term, r2) in [
+                ("phi_to_xy_r2", affine_r2(&z, dim, &xy, 2)),
+                ("xy_to_phi_r2", affine_r2(&xy, 2, &z, dim)),
+            ] {
+                r2.into_iter()
+                    .for_each(|r2| report.diagnostics.push((term, r2 as f32)));
+            }
+        }
         Ok(())
     }
 
@@ -347,7 +462,7 @@ impl Trainer {
             let states = self.store.sample_transitions(batch_size, &mut self.rng);
             let z = self
                 .representation
-                .encode_causal(&states.next_observations)?;
+                .encode_subgoals(&states.next_observations)?;
             mean.add(self.rnd.update(&z)?);
         }
         mean.push_to("rnd_loss", &mut report.losses);
@@ -474,6 +589,26 @@ mod tests {
             terminated: false,
             truncated: true,
         }
+    }
+
+    #[test]
+    fn high_level_updates_carry_their_fractions_over() {
+        let td3 = csr_config::Td3Config {
+            low_updates_per_step: 1.0,
+            high_updates_per_step: 0.1,
+            ..csr_config::Td3Config::default()
+        };
+        let mut schedule = HighLevelSchedule::default();
+        // Rounds of 7 low-level updates: 0.7, 1.4, 2.1, 2.8, ... high-level updates due in all.
+        let owed: Vec<u64> = (0..10).map(|_| schedule.owed(7, &td3)).collect();
+        assert_eq!(owed, [0, 1, 1, 0, 1, 1, 0, 1, 1, 1]);
+        assert_eq!(owed.iter().sum::<u64>(), 7, "70 low-level updates at 0.1");
+        // Per-round rounding would have given round(0.7) = 1 every time: 10.
+        let off = csr_config::Td3Config {
+            low_updates_per_step: 0.0,
+            ..td3
+        };
+        assert_eq!(schedule.owed(100, &off), 0);
     }
 
     #[test]

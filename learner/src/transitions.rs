@@ -8,13 +8,17 @@
 //!   ([`crate::hierarchy`]). Low-level transitions are never terminal.
 //! - High level: one transition per decision: `([s_t | g], subgoal, R, [s_{t+k} | g], done)`
 //!   where the segment runs to the next decision (k = H, or fewer at the episode's end),
-//!   `R = sum of the segment's external plus intrinsic rewards` (section III-A; Eq. 11 adds
-//!   `r_int` to the external reward), and `done` marks the segment that reached the goal.
-//!   With the off-policy correction on, `extra` holds the segment's low-level states and
-//!   actions ([`Segment`]).
+//!   `R = sum of the segment's external rewards + w * sum of its intrinsic rewards` (section
+//!   III-A; eq. 11 adds `r_int` to the external reward; `w` is
+//!   `exploration.intrinsic_reward_scale`, or 0 when r_int is recomputed at sample time,
+//!   [`crate::intrinsic`]), and `done` marks the segment that reached the goal. With the
+//!   off-policy correction or the recomputed r_int on, `extra` holds the segment's low-level
+//!   states and actions ([`Segment`]).
 
 use crate::assembly::Episode;
-use crate::off_policy_correction::Segment;
+use crate::segment::Segment;
+use rand::Rng;
+
 use crate::replay::{ReplayBuffer, Transition};
 
 /// Pushes every low-level step of `episode` into `low` (spec: obs `obs_dim`, action
@@ -34,36 +38,65 @@ pub fn push_low_level(episode: &Episode, low: &mut ReplayBuffer) {
     }
 }
 
+/// How [`push_high_level`] turns an episode's segments into high-level transitions.
+#[derive(Debug, Clone, Copy)]
+pub struct HighLevelRule<'a> {
+    /// Width of a low-level state (the high level observes `[s | goal]`).
+    pub obs_dim: usize,
+    /// The segment layout to keep in `extra`, if the replay keeps segments.
+    pub segment: Option<&'a Segment>,
+    /// Weight of the episode's recorded intrinsic rewards in the reward (0 when they are
+    /// recomputed at sample time).
+    pub intrinsic_weight: f32,
+    /// Extra copies with hindsight goals, if on.
+    pub hindsight: Option<Hindsight>,
+}
+
+/// Hindsight goals for the high level (HER's "future" strategy; `hierarchy.hindsight_goals`):
+/// each transition is pushed `copies` more times with its goal replaced by the robot's xy (the
+/// first two state numbers) at the end of a segment drawn uniformly from it and the ones after
+/// it. Such a copy's external reward is 1, and it is terminal, when a state the segment reached
+/// lies within `success_radius` of that goal; else 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hindsight {
+    /// Relabelled copies per transition.
+    pub copies: usize,
+    /// The task's success radius.
+    pub success_radius: f32,
+}
+
 /// Pushes one transition per high-level decision of `episode` into `high` (spec: obs
-/// `obs_dim + goal_dim`, action `subgoal_dim`, extra `segment.width()` or none). Returns the
-/// number pushed. A segment longer than H (decisions further apart than the actor's interval)
-/// keeps its first H steps in `extra`.
+/// `obs_dim + goal_dim`, action `subgoal_dim`, extra `segment.width()` or none), plus the
+/// hindsight copies of `rule`. Returns the number pushed. A segment longer than H (decisions
+/// further apart than the actor's interval) keeps its first H steps in `extra`.
 pub fn push_high_level(
     episode: &Episode,
-    obs_dim: usize,
-    segment: Option<&Segment>,
+    rule: &HighLevelRule<'_>,
+    rng: &mut impl Rng,
     high: &mut ReplayBuffer,
 ) -> usize {
+    let obs_dim = rule.obs_dim;
     let steps = episode.steps();
     let action_dim = episode.actions.len() / steps.max(1);
-    let mut extra = Vec::new();
-    let goal = &episode.goal;
-    let state_goal = |t: usize| {
-        let mut row = episode.observations[t * obs_dim..(t + 1) * obs_dim].to_vec();
-        row.extend_from_slice(goal);
-        row
-    };
+    let state = |t: usize| &episode.observations[t * obs_dim..(t + 1) * obs_dim];
+    let state_goal = |t: usize, goal: &[f32]| [state(t), goal].concat();
     let decisions = &episode.high_level;
+    let ends: Vec<usize> = (0..decisions.len())
+        .map(|k| {
+            decisions
+                .get(k + 1)
+                .map_or(steps, |next| next.step as usize)
+        })
+        .collect();
+    let mut extra = Vec::new();
+    let mut pushed = 0;
     for (k, decision) in decisions.iter().enumerate() {
-        let start = decision.step as usize;
-        let end = decisions
-            .get(k + 1)
-            .map_or(steps, |next| next.step as usize);
-        let reward: f32 = (start..end)
-            .map(|t| episode.rewards[t] + episode.intrinsic_rewards[t])
-            .sum();
-        let reached = (start..end).any(|t| episode.rewards[t] > 0.0);
-        if let Some(segment) = segment {
+        let (start, end) = (decision.step as usize, ends[k]);
+        let intrinsic: f32 = episode.intrinsic_rewards[start..end].iter().sum();
+        let intrinsic = rule.intrinsic_weight * intrinsic;
+        let external: f32 = episode.rewards[start..end].iter().sum();
+        let reached = episode.rewards[start..end].iter().any(|&r| r > 0.0);
+        if let Some(segment) = rule.segment {
             let last = end.min(start + segment.interval);
             segment.pack(
                 &episode.observations[start * obs_dim..last * obs_dim],
@@ -71,16 +104,34 @@ pub fn push_high_level(
                 &mut extra,
             );
         }
-        high.push(&Transition {
-            obs: &state_goal(start),
-            action: &decision.action,
-            reward,
-            next_obs: &state_goal(end),
-            done: reached && episode.terminated,
-            extra: &extra,
-        });
+        let mut push = |goal: &[f32], external: f32, done: bool| {
+            high.push(&Transition {
+                obs: &state_goal(start, goal),
+                action: &decision.action,
+                reward: external + intrinsic,
+                next_obs: &state_goal(end, goal),
+                done,
+                extra: &extra,
+            });
+        };
+        push(&episode.goal, external, reached && episode.terminated);
+        pushed += 1;
+        let Some(hindsight) = rule.hindsight else {
+            continue;
+        };
+        for _ in 0..hindsight.copies {
+            let later = ends[rng.random_range(k..decisions.len())];
+            let goal = &state(later)[..2];
+            let reached = (start + 1..=end).any(|t| {
+                let xy = &state(t)[..2];
+                let d2 = (xy[0] - goal[0]).powi(2) + (xy[1] - goal[1]).powi(2);
+                d2.sqrt() <= hindsight.success_radius
+            });
+            push(goal, f32::from(u8::from(reached)), reached);
+            pushed += 1;
+        }
     }
-    decisions.len()
+    pushed
 }
 
 #[cfg(test)]
@@ -88,6 +139,19 @@ mod tests {
     use super::*;
     use crate::replay::ReplaySpec;
     use csr_protocol::HighLevelDecision;
+
+    fn rule(segment: Option<&Segment>, intrinsic_weight: f32) -> HighLevelRule<'_> {
+        HighLevelRule {
+            obs_dim: 1,
+            segment,
+            intrinsic_weight,
+            hindsight: None,
+        }
+    }
+
+    fn rng() -> rand::rngs::StdRng {
+        rand::SeedableRng::seed_from_u64(0)
+    }
 
     /// A 5-step episode with obs_dim 1 (s_t = t), action_dim 1, subgoal_dim 2, H = 2,
     /// reaching the goal on its last step.
@@ -145,7 +209,10 @@ mod tests {
             extra_dim: 0,
             capacity: 10,
         });
-        assert_eq!(push_high_level(&episode(), 1, None, &mut high), 3);
+        assert_eq!(
+            push_high_level(&episode(), &rule(None, 1.0), &mut rng(), &mut high),
+            3
+        );
         let first = high.get(0).unwrap();
         assert_eq!(first.obs, &[0.0, 7.0, 8.0]);
         assert_eq!(first.next_obs, &[2.0, 7.0, 8.0]);
@@ -156,6 +223,14 @@ mod tests {
         assert_eq!(last.next_obs, &[5.0, 7.0, 8.0]);
         assert_eq!(last.reward, 1.5);
         assert!(last.done);
+
+        // Weighted intrinsic rewards: 1 + 0.2 * 0.5 on the last segment, 0 for the recomputed.
+        for (weight, expected) in [(0.2, 1.1), (0.0, 1.0)] {
+            let mut high = ReplayBuffer::new(*high.spec());
+            push_high_level(&episode(), &rule(None, weight), &mut rng(), &mut high);
+            assert!((high.get(2).unwrap().reward - expected).abs() < 1e-6);
+            assert_eq!(high.get(0).unwrap().reward, 2.0 * weight * 0.5);
+        }
     }
 
     #[test]
@@ -171,9 +246,70 @@ mod tests {
             extra_dim: segment.width(),
             capacity: 10,
         });
-        push_high_level(&episode(), 1, Some(&segment), &mut high);
+        push_high_level(
+            &episode(),
+            &rule(Some(&segment), 1.0),
+            &mut rng(),
+            &mut high,
+        );
         // [k | s_t, s_t+1 | a_t, a_t+1]; the last segment has one step, padded.
         assert_eq!(high.get(1).unwrap().extra, &[2.0, 2.0, 3.0, 0.3, 0.4]);
         assert_eq!(high.get(2).unwrap().extra, &[1.0, 4.0, 0.0, 0.5, 0.0]);
+    }
+
+    #[test]
+    fn hindsight_copies_take_a_later_segments_xy_as_goal_by_hand() {
+        // 2-d states walking right: s_t = (t, 0); decisions at 0 and 2 of a 4-step episode
+        // that failed its goal (9, 9). Segment 0 reaches s_1, s_2; segment 1 reaches s_3, s_4.
+        let mut episode = episode();
+        episode.observations = (0..=4).flat_map(|t| [t as f32, 0.0]).collect();
+        episode.actions = vec![0.0; 4];
+        episode.rewards = vec![0.0; 4];
+        episode.intrinsic_rewards = vec![0.0; 4];
+        episode.goal = vec![9.0, 9.0];
+        episode.high_level.truncate(2);
+        episode.terminated = false;
+        let mut high = ReplayBuffer::new(ReplaySpec {
+            obs_dim: 4,
+            action_dim: 2,
+            extra_dim: 0,
+            capacity: 100,
+        });
+        let rule = HighLevelRule {
+            obs_dim: 2,
+            segment: None,
+            intrinsic_weight: 1.0,
+            hindsight: Some(Hindsight {
+                copies: 20,
+                success_radius: 0.5,
+            }),
+        };
+        assert_eq!(push_high_level(&episode, &rule, &mut rng(), &mut high), 42);
+        let mut goals_of_first = std::collections::BTreeSet::new();
+        for i in 0..high.len() {
+            let t = high.get(i).unwrap();
+            let goal = (t.obs[2], t.obs[3]);
+            assert_eq!(goal, (t.next_obs[2], t.next_obs[3]));
+            if goal == (9.0, 9.0) {
+                assert_eq!((t.reward, t.done), (0.0, false), "the real goal was missed");
+                continue;
+            }
+            // Goals are segment ends: (2, 0) or (4, 0), never before the segment.
+            let first = t.obs[0] == 0.0;
+            if first {
+                goals_of_first.insert(goal.0 as i32);
+            } else {
+                assert_eq!(goal, (4.0, 0.0), "segment 1 only sees its own end");
+            }
+            // Reached when the goal is this segment's end: (2, 0) for segment 0, (4, 0) for 1.
+            let own_end = if first { 2.0 } else { 4.0 };
+            let reached = goal.0 == own_end;
+            assert_eq!((t.reward, t.done), (f32::from(u8::from(reached)), reached));
+        }
+        assert_eq!(
+            goals_of_first.into_iter().collect::<Vec<_>>(),
+            [2, 4],
+            "segment 0 draws from both ends"
+        );
     }
 }

@@ -62,6 +62,12 @@ pub use env::{ACTION_TOLERANCE, Step, StepInfo, Task};
 pub use error::TaskError;
 pub use spec::{EvalGoal, TaskName, TaskOptions, TaskSpec};
 
+/// The facts of the task called `name` with `opts` (sizes, goals, success radius), without
+/// compiling its MuJoCo model; an unknown name is an error that lists the known ones.
+pub fn spec(name: &str, opts: &TaskOptions) -> Result<TaskSpec, TaskError> {
+    Ok(suite::blueprint(name.parse()?, opts).spec)
+}
+
 /// Builds the task called `name` (see [`TaskName::ALL`]); an unknown name is an error that
 /// lists the known ones.
 pub fn make(name: &str, opts: TaskOptions) -> Result<Task, TaskError> {

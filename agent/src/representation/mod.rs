@@ -22,12 +22,18 @@
 //!   `begin_round` draws [`PRIORITY_CANDIDATES`] anchors exactly as `L_nce` does (each with its
 //!   own positives and negatives), computes each one's loss under the current `phi_c`, and
 //!   keeps the `priority_fraction` (30%) with the lowest loss. `S_start` is every episode's
-//!   first `H` states. `L_stb` draws `batch_size` states uniformly from the union (duplicates
-//!   removed).
+//!   first `H` states. With `stability_sampling = "union"`, `L_stb` draws `batch_size` states
+//!   uniformly from the union (duplicates removed): then about 1,200 priority states stand
+//!   against 40,000 start states and 87-97% of each batch are start states. With
+//!   `"paper-proportions"` each draw comes from `S_prio` with the probability a priority set of
+//!   `priority_fraction` of all stored states would have, `0.3 N / (0.3 N + |S_start|)`, and
+//!   uniformly within the chosen set: the paper's batch composition, at the ranking cost of
+//!   the sample.
 //! - Disabled terms (coefficient 0, the ablations of Fig. 5) are not computed at all and are
 //!   reported as `None`.
 //! - `L_dyn` has stop-gradients on all its latent inputs and targets (eq. 5 as written), so
-//!   only the reconstruction, contrastive and stability terms shape the encoders.
+//!   only the reconstruction, contrastive and stability terms shape the encoders, unless
+//!   `dyn_gradient = "through-inputs"` lets its inputs carry gradients into the encoders.
 //!
 //! `causal = false` (one undivided latent): [`CausalEncoder`] is then the single encoder of
 //! `causal_dim + non_causal_dim` outputs, its first `causal_dim` outputs are the subgoal space
@@ -43,13 +49,13 @@ pub use encoder::{CausalEncoder, Decoder, NonCausalEncoder};
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use csr_config::RepresentationConfig;
+use csr_config::{RepresentationConfig, StabilitySampling};
 use rand::Rng;
 
 use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch};
-use crate::{AgentError, loss, weights};
+use crate::{AgentError, loss, subgoal_space, weights};
 pub(crate) use encoder::{row_count, tensor};
 
 /// Anchors ranked by their InfoNCE loss to pick the priority set of eq. (9).
@@ -135,8 +141,42 @@ pub struct ReprLosses {
 struct Round {
     /// `phi_{c,old}` of eq. (9), frozen, on the plain device.
     old_causal: CausalEncoder,
-    /// `S_prio u S_start`, sorted, without duplicates.
-    stability_set: Vec<StateRef>,
+    /// Where `L_stb` draws its states from ([`StabilitySampling`]).
+    stability: StabilitySets,
+}
+
+/// The states `L_stb` draws from in a round: from `first` with probability `first_share`,
+/// else from `second`, uniformly within each.
+#[derive(Debug, Default)]
+struct StabilitySets {
+    first: Vec<StateRef>,
+    second: Vec<StateRef>,
+    first_share: f64,
+}
+
+/// The share of `S_prio` in `S_prio u S_start` when `S_prio` holds `fraction` of all
+/// `stored_states` (the paper's sizes): `fraction N / (fraction N + |S_start|)`.
+fn paper_priority_share(stored_states: usize, start_states: usize, fraction: f32) -> f64 {
+    let priority = f64::from(fraction) * stored_states as f64;
+    let total = priority + start_states as f64;
+    if total > 0.0 { priority / total } else { 0.0 }
+}
+
+impl StabilitySets {
+    fn is_empty(&self) -> bool {
+        self.first.is_empty() && self.second.is_empty()
+    }
+
+    fn draw(&self, rng: &mut impl Rng) -> StateRef {
+        let from_first =
+            self.second.is_empty() || (!self.first.is_empty() && rng.random_bool(self.first_share));
+        let set = if from_first {
+            &self.first
+        } else {
+            &self.second
+        };
+        set[rng.random_range(0..set.len())]
+    }
 }
 
 /// The representation model and its training (see the module docs).
@@ -184,7 +224,7 @@ impl Representation {
             dynamics_optim: FusedAdam::default().init(),
             round: Round {
                 old_causal: encoders.causal.valid(),
-                stability_set: Vec::new(),
+                stability: StabilitySets::default(),
             },
             encoders,
             config: config.clone(),
@@ -224,9 +264,10 @@ impl Representation {
         rng: &mut impl Rng,
     ) -> Result<(), AgentError> {
         let old_causal = self.encoders.causal.valid();
-        let mut stability_set = Vec::new();
+        let mut stability = StabilitySets::default();
         if self.config.stb_coef > 0.0 {
-            stability_set = store.start_states(self.window);
+            let start = store.start_states(self.window);
+            let mut priority = Vec::new();
             if let Some(candidates) = store.sample_contrastive(
                 PRIORITY_CANDIDATES,
                 self.config.nce_positives,
@@ -243,14 +284,33 @@ impl Representation {
                     per_anchor.into_iter().zip(candidates.anchor_refs).collect();
                 ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let keep = (ranked.len() as f32 * self.config.priority_fraction).round() as usize;
-                stability_set.extend(ranked.into_iter().take(keep).map(|(_, s)| s));
+                priority.extend(ranked.into_iter().take(keep).map(|(_, s)| s));
             }
-            stability_set.sort_unstable();
-            stability_set.dedup();
+            stability = match self.config.stability_sampling {
+                StabilitySampling::Union => {
+                    let mut union = [priority, start].concat();
+                    union.sort_unstable();
+                    union.dedup();
+                    StabilitySets {
+                        first: union,
+                        second: Vec::new(),
+                        first_share: 1.0,
+                    }
+                }
+                StabilitySampling::PaperProportions => StabilitySets {
+                    first_share: paper_priority_share(
+                        store.num_transitions() + store.len(),
+                        start.len(),
+                        self.config.priority_fraction,
+                    ),
+                    first: priority,
+                    second: start,
+                },
+            };
         }
         self.round = Round {
             old_causal,
-            stability_set,
+            stability,
         };
         Ok(())
     }
@@ -269,11 +329,9 @@ impl Representation {
                 store.sample_contrastive(n, cfg.nce_positives, cfg.nce_negatives, self.window, rng)
             })
             .flatten();
-        let set = &self.round.stability_set;
-        let stability_states = if cfg.stb_coef > 0.0 && !set.is_empty() {
-            let picks: Vec<StateRef> = (0..n)
-                .map(|_| set[rng.random_range(0..set.len())])
-                .collect();
+        let sets = &self.round.stability;
+        let stability_states = if cfg.stb_coef > 0.0 && !sets.is_empty() {
+            let picks: Vec<StateRef> = (0..n).map(|_| sets.draw(rng)).collect();
             store.rows(&picks)
         } else {
             Vec::new()
@@ -324,7 +382,13 @@ impl Representation {
             };
             let dyn_ = if cfg.dyn_coef > 0.0 {
                 let action = tensor(&t.actions, n, ad, &self.device);
-                let d = loss::dynamics_loss(&self.dynamics, &latent, action, &next_latent);
+                let d = loss::dynamics_loss(
+                    &self.dynamics,
+                    &latent,
+                    action,
+                    &next_latent,
+                    cfg.dyn_gradient,
+                );
                 dynamics = Some(d.clone());
                 d
             } else {
@@ -400,14 +464,28 @@ impl Representation {
         self.encoders.causal.valid().encode_rows(obs)
     }
 
-    /// `phi_c` of every visited state of `store` ([`EpisodeStore::visited_rows`]), for the
-    /// [`crate::counts::VisitCounts::refresh`] re-embedding.
+    /// The subgoal-space coordinates of row-major observations ([`crate::subgoal_space`]):
+    /// `phi_c(s)`, or the robot's xy with `subgoal_space = "xy"`.
+    pub fn encode_subgoals(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        subgoal_space::encode(
+            self.config.subgoal_space,
+            &self.encoders.causal.valid(),
+            obs,
+        )
+    }
+
+    /// The subgoal-space coordinates of every visited state of `store`
+    /// ([`EpisodeStore::visited_rows`]), for the [`crate::counts::VisitCounts::refresh`]
+    /// re-embedding.
     pub fn embed_visited(&self, store: &EpisodeStore) -> Vec<f32> {
         let phi_c = self.encoders.causal.valid();
         store
             .visited_rows()
             .chunks(EMBED_CHUNK * self.obs_dim)
-            .flat_map(|rows| phi_c.encode_rows(rows).expect("store rows have obs_dim"))
+            .flat_map(|rows| {
+                subgoal_space::encode(self.config.subgoal_space, &phi_c, rows)
+                    .expect("store rows have obs_dim")
+            })
             .collect()
     }
 
@@ -473,4 +551,41 @@ fn check_rows(data: &[f32], rows: usize, width: usize, what: &str) -> Result<(),
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+
+    #[test]
+    fn the_paper_proportions_by_hand() {
+        // 2,000 episodes of 500 steps: 1,002,000 states, 40,000 start states, 30%.
+        let share = paper_priority_share(1_002_000, 40_000, 0.3);
+        assert!((share - 300_600.0 / 340_600.0).abs() < 1e-7, "{share}");
+        assert_eq!(paper_priority_share(0, 0, 0.3), 0.0);
+    }
+
+    #[test]
+    fn stability_draws_follow_the_share() {
+        let state = |episode| StateRef { episode, step: 0 };
+        let sets = StabilitySets {
+            first: vec![state(1)],
+            second: vec![state(2), state(3)],
+            first_share: 0.75,
+        };
+        let mut rng = StdRng::seed_from_u64(0);
+        let draws = 20_000;
+        let first = (0..draws)
+            .filter(|_| sets.draw(&mut rng) == state(1))
+            .count();
+        let share = first as f64 / draws as f64;
+        assert!((share - 0.75).abs() < 0.02, "share {share}");
+        let only_second = StabilitySets {
+            first: Vec::new(),
+            ..sets
+        };
+        assert!((0..100).all(|_| only_second.draw(&mut rng) != state(1)));
+    }
 }

@@ -45,6 +45,11 @@ pub fn loss(term: &str) -> String {
     format!("losses/{term}")
 }
 
+/// `diagnostics/<term>`, e.g. `diagnostic("subgoal_reach_rate")` ([`crate::diagnostics`]).
+pub fn diagnostic(term: &str) -> String {
+    format!("diagnostics/{term}")
+}
+
 /// `actor/<id>/steps_per_second`.
 pub fn actor_steps_per_second(actor: impl Display) -> String {
     actor_metric(actor, "steps_per_second")

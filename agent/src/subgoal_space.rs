@@ -1,0 +1,51 @@
+//! Where subgoals live (`representation.subgoal_space`): the learned causal representation
+//! `phi_c` (the paper), or the robot's x and y (a debugging switch).
+//!
+//! Every coordinate the hierarchy computes with (the subgoal transition, the low-level reward,
+//! the visit counts, RND's input) comes from [`encode`], on the learner and on actors alike.
+
+use csr_config::SubgoalSpace;
+
+use crate::AgentError;
+use crate::representation::{CausalEncoder, row_count};
+
+/// The subgoal-space coordinates of row-major observations: `phi_c(s)` for
+/// [`SubgoalSpace::Learned`], the first two numbers of each row for [`SubgoalSpace::Xy`].
+/// Row-major `[rows, dim]` either way.
+pub fn encode(
+    space: SubgoalSpace,
+    phi_c: &CausalEncoder,
+    obs: &[f32],
+) -> Result<Vec<f32>, AgentError> {
+    match space {
+        SubgoalSpace::Learned => phi_c.encode_rows(obs),
+        SubgoalSpace::Xy => xy_rows(obs, phi_c.obs_dim()),
+    }
+}
+
+/// The first two numbers of each `obs_dim`-wide row: the robot's xy in every maze task.
+pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
+    if obs_dim < 2 {
+        return Err(AgentError::Shape(format!(
+            "xy subgoals need observations of at least 2 numbers, got {obs_dim}"
+        )));
+    }
+    row_count(obs, obs_dim, "observation")?;
+    Ok(obs
+        .chunks_exact(obs_dim)
+        .flat_map(|row| [row[0], row[1]])
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn xy_takes_the_first_two_numbers_of_each_row() {
+        let obs = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        assert_eq!(xy_rows(&obs, 3).unwrap(), vec![1.0, 2.0, 4.0, 5.0]);
+        assert!(xy_rows(&obs, 4).is_err(), "a partial row is refused");
+        assert!(xy_rows(&[1.0], 1).is_err(), "one number is no xy");
+    }
+}
