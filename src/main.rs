@@ -8,6 +8,7 @@ mod bench;
 mod config_arg;
 mod eval;
 mod learner;
+mod plot;
 mod shutdown;
 mod tasks;
 mod train;
@@ -39,6 +40,9 @@ enum Command {
     /// Benchmarks that print numbers (environment, learner, transport).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Plots of runs: learning curves with confidence intervals over seeds.
+    #[command(subcommand)]
+    Plot(plot::PlotCommand),
 }
 
 /// An error that tells `main` which exit code to use.
@@ -74,6 +78,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Tasks(args) => tasks::run(args),
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Plot(cmd) => plot::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

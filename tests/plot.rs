@@ -1,0 +1,98 @@
+//! `csr plot curves` through the binary, on small run folders written here.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const CSR: &str = env!("CARGO_BIN_EXE_csr");
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh folder under the target directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = repo()
+        .join("target/test-runs")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A run folder holding `configs/pointmaze-u.toml` with `seed` and `rnd`, and a metrics.csv
+/// with evaluations `values` every 50,000 steps.
+fn run(dir: &Path, name: &str, seed: u64, rnd: bool, values: &[f64]) -> PathBuf {
+    let run = dir.join(name);
+    std::fs::create_dir_all(&run).unwrap();
+    let config = std::fs::read_to_string(repo().join("configs/pointmaze-u.toml"))
+        .unwrap()
+        .replace("seed = 0", &format!("seed = {seed}"))
+        .replace("rnd = false", &format!("rnd = {rnd}"));
+    assert!(config.contains(&format!("seed = {seed}")) && config.contains(&format!("rnd = {rnd}")));
+    std::fs::write(run.join("config.toml"), config).unwrap();
+    let mut csv = String::from("env_step,wall_seconds,key,value\n");
+    for (k, v) in values.iter().enumerate() {
+        let step = 50_000 * (k + 1) + seed as usize;
+        csv.push_str(&format!(
+            "{step},1.0,charts/SPS,100\n{step},1.0,eval/success_rate,{v}\n"
+        ));
+    }
+    std::fs::write(run.join("metrics.csv"), csv).unwrap();
+    run
+}
+
+/// Width and height of a PNG from its IHDR chunk.
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG", "{} is not a PNG", path.display());
+    let word = |at: usize| u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap());
+    (word(16), word(20))
+}
+
+#[test]
+fn curves_of_a_sweep_and_a_run_make_one_png_with_a_group_per_config() {
+    let dir = scratch("plot-curves");
+    let sweep = dir.join("sweep");
+    run(&sweep, "s0", 0, false, &[0.0, 0.4, 0.9]);
+    run(&sweep, "s1", 1, false, &[0.1, 0.6, 1.0]);
+    let other = run(&dir, "with-rnd", 0, true, &[0.0, 0.1]);
+    let out = dir.join("curves.png");
+    let output = Command::new(CSR)
+        .args(["plot", "curves"])
+        .arg(&sweep)
+        .arg(&other)
+        .arg("-o")
+        .arg(&out)
+        .args(["--smooth", "2"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("3 runs in 2 groups"), "{stderr}");
+    assert_eq!(png_size(&out), (960, 600));
+}
+
+#[test]
+fn curves_refuse_a_folder_without_runs_and_a_missing_metric() {
+    let dir = scratch("plot-refusals");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let plot = |args: &[&str], path: &Path| {
+        Command::new(CSR)
+            .args(["plot", "curves"])
+            .arg(path)
+            .arg("-o")
+            .arg(dir.join("x.png"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let output = plot(&[], &empty);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("holds no metrics.csv"));
+
+    let one = run(&dir, "one", 0, false, &[0.5]);
+    let output = plot(&["--metric", "eval/nothing"], &one);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no `eval/nothing` values"));
+}
