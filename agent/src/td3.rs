@@ -98,6 +98,8 @@ pub struct Td3 {
     action_offset: Tensor<2>,
     rng: StdRng,
     updates: u64,
+    /// Coefficient of `E[u^2]` in the actor loss, `u` the pre-tanh actions (0: plain TD3).
+    pre_tanh_penalty: f32,
 }
 
 impl Td3 {
@@ -135,7 +137,17 @@ impl Td3 {
             device,
             rng: StdRng::seed_from_u64(seed),
             updates: 0,
+            pre_tanh_penalty: 0.0,
         }
+    }
+
+    /// The same learner with `penalty * E[u^2]` added to the actor loss, `u` the actor's
+    /// pre-tanh outputs (`td3.high_pre_tanh_penalty` for the high level). A saturated tanh
+    /// passes no gradient, so an actor that has pushed its actions onto the bound stays there
+    /// whatever the critic says; the penalty's gradient `2 penalty u` does not vanish.
+    pub fn with_pre_tanh_penalty(mut self, penalty: f32) -> Self {
+        self.pre_tanh_penalty = penalty;
+        self
     }
 
     /// Sizes and bounds of the policy (what [`PolicyNet::from_bytes`] needs).
@@ -203,7 +215,12 @@ impl Td3 {
         let mut actor_loss = None;
         if self.updates.is_multiple_of(cfg.policy_delay as u64) {
             let frozen = self.critic.valid(); // constants here: no critic weight grads
-            let loss = -frozen.q1(obs.clone(), self.actor.forward(obs)).mean();
+            let pre_tanh = self.actor.pre_tanh(obs.clone());
+            let mut loss = -frozen.q1(obs, pre_tanh.clone().tanh()).mean();
+            if self.pre_tanh_penalty > 0.0 {
+                // lambda E[u^2]: keeps the actor off tanh's flat tails (the bound).
+                loss = loss + pre_tanh.square().mean() * self.pre_tanh_penalty;
+            }
             let grads = GradientsParams::from_grads(loss.backward(), &self.actor);
             let actor = take_module(&mut self.actor, &self.actor_target);
             self.actor = self.actor_optim.step(cfg.actor_lr, actor, grads);

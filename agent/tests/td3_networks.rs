@@ -156,3 +156,50 @@ fn bytes_of_another_architecture_are_refused() {
     let err = PolicyNet::from_bytes(td3.spec().clone(), b"junk", Backend::Flex).unwrap_err();
     assert!(matches!(err, AgentError::CorruptWeights(_)), "{err}");
 }
+
+#[test]
+fn the_pre_tanh_penalty_pulls_saturated_actions_off_the_bound() {
+    // Observations of scale 100 saturate a fresh actor's tanh (as the test above shows). With
+    // zero rewards the critic gives the actor nothing to follow; plain TD3 leaves the actions
+    // where they are, the penalty pulls them towards 0.
+    let config = Td3Config {
+        policy_delay: 1,
+        actor_lr: 1e-3,
+        ..small_config()
+    };
+    let obs: Vec<f32> = (0..32 * 5)
+        .map(|i| ((i * 37 % 17) as f32 - 8.0) * 12.0)
+        .collect();
+    let (action, reward, done) = (vec![0.0f32; 32 * 2], vec![0.0f32; 32], vec![0.0f32; 32]);
+    let batch = Batch {
+        obs: &obs,
+        action: &action,
+        reward: &reward,
+        next_obs: &obs,
+        done: &done,
+    };
+    let mean_abs_action = |penalty: f32| {
+        let mut td3 = Td3::new(
+            5,
+            ActionBounds::symmetric(2, 10.0),
+            &config,
+            Backend::Flex,
+            3,
+        )
+        .with_pre_tanh_penalty(penalty);
+        for _ in 0..50 {
+            td3.update(&batch).unwrap();
+        }
+        let actions = td3.act_batch(&obs).unwrap();
+        actions.iter().map(|a| a.abs()).sum::<f32>() / actions.len() as f32
+    };
+    let (plain, penalised) = (mean_abs_action(0.0), mean_abs_action(1.0));
+    assert!(
+        plain > 5.0,
+        "the fresh actor should start near the bound of 10: {plain}"
+    );
+    assert!(
+        penalised < 0.5 * plain,
+        "penalised {penalised} against plain {plain}"
+    );
+}

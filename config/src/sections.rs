@@ -99,6 +99,10 @@ pub struct Td3Config {
     pub high_updates_per_step: f32,
     /// Environment steps with uniformly random actions before the policies act.
     pub warmup_steps: u64,
+    /// Coefficient of `E[u^2]` in the high-level actor loss, `u` its pre-tanh outputs (not in
+    /// the paper; 0 is plain TD3). A high-level actor whose subgoals have reached the bound
+    /// sits on tanh's flat tail and gets no gradient from the critic any more.
+    pub high_pre_tanh_penalty: f32,
 }
 
 impl Default for Td3Config {
@@ -120,6 +124,7 @@ impl Default for Td3Config {
             low_updates_per_step: 1.0,
             high_updates_per_step: 0.1,
             warmup_steps: 5_000,
+            high_pre_tanh_penalty: 0.0,
         }
     }
 }

@@ -93,6 +93,7 @@ impl Config {
         at_least_one("td3.high_buffer_size", t.high_buffer_size as u64)?;
         non_negative("td3.low_updates_per_step", t.low_updates_per_step.into())?;
         non_negative("td3.high_updates_per_step", t.high_updates_per_step.into())?;
+        non_negative("td3.high_pre_tanh_penalty", t.high_pre_tanh_penalty.into())?;
 
         let r = &self.representation;
         at_least_one("representation.causal_dim", r.causal_dim as u64)?;

@@ -200,7 +200,8 @@ impl Trainer {
                 &config.td3,
                 backend,
                 seed + 1,
-            ),
+            )
+            .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
             representation: Representation::new(
                 &config.representation,
                 config.hierarchy.subgoal_interval,

@@ -83,6 +83,16 @@ impl Actor {
     pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
         self.net.forward(obs).tanh()
     }
+
+    /// The pre-activations `u` of `mu(s) = tanh(u)`: what saturates when the actor pushes its
+    /// actions onto the bound, where tanh's gradient vanishes.
+    ///
+    /// # Shapes
+    /// - `obs`: `[batch, obs_dim]`
+    /// - output: `[batch, action_dim]`
+    pub fn pre_tanh(&self, obs: Tensor<2>) -> Tensor<2> {
+        self.net.forward(obs)
+    }
 }
 
 /// Twin critics Q1, Q2 of `(obs, normalised action)`, both evaluated by one call.
