@@ -27,8 +27,9 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Also write every step of the episodes to this CSV file: the state's first two numbers
-    /// (x, y on the maze tasks), `z = phi_c(s)`, and the subgoal's target `z + sg` in the causal
-    /// space.
+    /// (x, y on the maze tasks), `z = phi_c(s)`, the subgoal's target `z + sg` in the causal
+    /// space, whether the high level decided, the reward, then the whole state `s_0..` and the
+    /// action `a_0..` (the ant's torso height is `s_2`).
     #[arg(long)]
     trace: Option<PathBuf>,
 }
@@ -89,8 +90,8 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Writes `episode,step,x,y,z_0..,target_0..,decision,reward` rows, one per step of `episodes`
-/// (each a whole evaluation episode, one chunk).
+/// Writes `episode,step,x,y,z_0..,target_0..,decision,reward,s_0..,a_0..` rows, one per step
+/// of `episodes` (each a whole evaluation episode, one chunk).
 fn write_trace(
     path: &std::path::Path,
     episodes: &[EpisodeChunk],
@@ -101,18 +102,23 @@ fn write_trace(
     let Some(first) = episodes.first() else {
         return out.flush();
     };
-    let sub = first.subgoals.len() / first.rewards.len().max(1);
+    let steps = first.rewards.len().max(1);
+    let sub = first.subgoals.len() / steps;
+    let action_dim = first.actions.len() / steps;
     let obs_dim = first.observations.len() / (first.rewards.len() + 1);
-    let dims = |prefix: &str| {
-        (0..sub)
+    let dims = |prefix: &str, n: usize| {
+        (0..n)
             .map(|d| format!("{prefix}_{d}"))
             .collect::<Vec<_>>()
+            .join(",")
     };
     writeln!(
         out,
-        "episode,step,x,y,{},{},decision,reward",
-        dims("z").join(","),
-        dims("target").join(",")
+        "episode,step,x,y,{},{},decision,reward,{},{}",
+        dims("z", sub),
+        dims("target", sub),
+        dims("s", obs_dim),
+        dims("a", action_dim)
     )?;
     for (episode, chunk) in episodes.iter().enumerate() {
         let states = &chunk.observations[..chunk.rewards.len() * obs_dim];
@@ -130,11 +136,17 @@ fn write_trace(
                 .chain(target)
                 .map(|v| v.to_string())
                 .collect();
+            let state_and_action: Vec<String> = s[..obs_dim]
+                .iter()
+                .chain(&chunk.actions[t * action_dim..(t + 1) * action_dim])
+                .map(|v| v.to_string())
+                .collect();
             writeln!(
                 out,
-                "{episode},{t},{},{},{reward}",
+                "{episode},{t},{},{},{reward},{}",
                 numbers.join(","),
-                u8::from(decision)
+                u8::from(decision),
+                state_and_action.join(",")
             )?;
         }
     }

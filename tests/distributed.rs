@@ -307,15 +307,24 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     assert!(stdout.contains("/ 2 episodes reached the goal"), "{stdout}");
     let trace = std::fs::read_to_string(trace).unwrap();
     let mut lines = trace.lines();
+    // PointMaze-U: 7 state numbers, 2 action numbers after the first 10 columns.
     assert_eq!(
         lines.next(),
-        Some("episode,step,x,y,z_0,z_1,target_0,target_1,decision,reward")
+        Some(
+            "episode,step,x,y,z_0,z_1,target_0,target_1,decision,reward,\
+             s_0,s_1,s_2,s_3,s_4,s_5,s_6,a_0,a_1"
+        )
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert!(rows.iter().all(|r| r.len() == 10));
+    assert!(rows.iter().all(|r| r.len() == 10 + 7 + 2));
     assert_eq!(rows[0][..2], [0.0, 0.0], "episode 0 starts at step 0");
+    assert!(
+        rows.iter().all(|r| r[2] == r[10] && r[3] == r[11]),
+        "x, y are the state's first two numbers"
+    );
+    assert!(rows.iter().all(|r| r[17..].iter().all(|a| a.abs() <= 1.0)));
     assert!(rows.iter().any(|r| r[0] == 1.0), "both episodes are traced");
     assert_eq!(rows[0][8], 1.0, "the first step is a high-level decision");
 }
