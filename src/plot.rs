@@ -4,7 +4,8 @@
 //!
 //! A path given is a run folder (it holds `metrics.csv`) or a folder of run folders (a sweep).
 //! Runs are grouped by their resolved config less `learner.seed`; a group's legend is what its
-//! config sets differently from the others. The k-th logged value of each run is averaged with
+//! config sets differently from the others, or its runs' folder names when that is too long for
+//! a line. The k-th logged value of each run is averaged with
 //! the k-th of the other runs of its group, at the mean of their env steps (evaluations come
 //! every `eval_every_steps`, each a few steps apart between runs).
 
@@ -88,9 +89,14 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
             .map_or_else(|| format!("run {}", run.display()), |c| c.to_toml_string());
         let group = groups.entry(key).or_insert_with(|| Group {
             config: config.clone(),
+            names: Vec::new(),
             series: Vec::new(),
         });
         group.series.push(series);
+        group.names.push(
+            run.file_name()
+                .map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into()),
+        );
     }
     let groups: Vec<Group> = groups.into_values().collect();
     let labels = legend_labels(&groups);
@@ -111,6 +117,8 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
 /// The runs of one config: each run's `(env_step, value)` series.
 struct Group {
     config: Option<Config>,
+    /// The folder names of its runs.
+    names: Vec<String>,
     series: Vec<Vec<(f64, f64)>>,
 }
 
@@ -175,8 +183,12 @@ fn run_config(run: &Path) -> anyhow::Result<Option<Config>> {
     Ok(None)
 }
 
+/// The longest legend line made of settings; past it a group is named by its run folders.
+const LEGEND_CHARS: usize = 70;
+
 /// One legend line per group: the `section.key = value` settings in which its config differs
-/// from the others (the task name when all agree), and the number of runs.
+/// from the others (the task name when all agree; its run folders' names when the settings
+/// would not fit a line), and the number of runs.
 fn legend_labels(groups: &[Group]) -> Vec<String> {
     let flat: Vec<BTreeMap<String, String>> = groups
         .iter()
@@ -192,7 +204,8 @@ fn legend_labels(groups: &[Group]) -> Vec<String> {
                 .map(|(key, value)| format!("{key} = {value}"))
                 .collect();
             let name = match (&group.config, differing.is_empty()) {
-                (_, false) => differing.join(", "),
+                (_, false) if differing.join(", ").len() <= LEGEND_CHARS => differing.join(", "),
+                (_, false) => group.names.join(" "),
                 (Some(config), true) => config.task.name.clone(),
                 (None, true) => "run without a config".to_string(),
             };
@@ -366,5 +379,37 @@ mod tests {
         assert_eq!(curve.points.len(), 2);
         assert_eq!((curve.points[0].0, curve.points[0].1), (105.0, 0.5));
         assert_eq!(curve.points[1], (200.0, 1.0, 0.0));
+    }
+
+    #[test]
+    fn legends_name_the_differing_settings_or_the_runs_when_too_long() {
+        let group = |edit: fn(&mut Config), name: &str| {
+            let mut config = Config::from_toml_str("version = 1", "test").unwrap();
+            edit(&mut config);
+            Group {
+                config: Some(config),
+                names: vec![name.to_string()],
+                series: vec![vec![(1.0, 0.0)]],
+            }
+        };
+        let labels = legend_labels(&[
+            group(|_| {}, "a"),
+            group(|c| c.exploration.rnd = false, "b"),
+        ]);
+        assert_eq!(
+            labels,
+            [
+                "exploration.rnd = true (n = 1)",
+                "exploration.rnd = false (n = 1)"
+            ]
+        );
+        let many = |c: &mut Config| {
+            c.exploration.rnd = false;
+            c.td3.actor_lr = 0.5;
+            c.td3.critic_lr = 0.5;
+            c.hierarchy.hindsight_goals = 3;
+        };
+        let labels = legend_labels(&[group(|_| {}, "plain"), group(many, "changed")]);
+        assert_eq!(labels, ["plain (n = 1)", "changed (n = 1)"]);
     }
 }
