@@ -6,21 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-const CSR: &str = env!("CARGO_BIN_EXE_csr");
+mod common;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A fresh folder under the target directory for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = repo()
-        .join("target/test-runs")
-        .join(format!("{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::{CSR, repo, scratch};
 
 /// `configs/pointmaze-u.toml` with the schedule shrunk so that a few thousand steps exercise
 /// every part: warm-up, TD3 rounds, representation and RND rounds, an evaluation.

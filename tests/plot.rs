@@ -3,21 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const CSR: &str = env!("CARGO_BIN_EXE_csr");
+mod common;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A fresh folder under the target directory for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = repo()
-        .join("target/test-runs")
-        .join(format!("{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::{CSR, repo, scratch};
 
 /// A run folder holding `configs/pointmaze-u.toml` with `seed` and `rnd`, and a metrics.csv
 /// with evaluations `values` every 50,000 steps.
