@@ -150,6 +150,13 @@ impl Td3 {
         self
     }
 
+    /// The same learner with discount factor `gamma` in its targets in place of
+    /// `config.discount` (`td3.low_discount` for the low level).
+    pub fn with_discount(mut self, gamma: f32) -> Self {
+        self.config.discount = gamma;
+        self
+    }
+
     /// Sizes and bounds of the policy (what [`PolicyNet::from_bytes`] needs).
     pub fn spec(&self) -> &PolicySpec {
         &self.spec

@@ -203,3 +203,49 @@ fn the_pre_tanh_penalty_pulls_saturated_actions_off_the_bound() {
         "penalised {penalised} against plain {plain}"
     );
 }
+
+#[test]
+fn with_discount_sets_the_gamma_of_the_targets() {
+    // Reward 1 on every step of a state that loops onto itself: Q converges to 1 / (1 - gamma),
+    // 10 for the config's 0.9 and 2 for the 0.5 that `with_discount` puts in its place.
+    let config = Td3Config {
+        discount: 0.9,
+        critic_lr: 1e-2,
+        tau: 0.5,
+        ..small_config()
+    };
+    let obs: Vec<f32> = (0..32 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
+    let action: Vec<f32> = (0..32).map(|i| (i % 5) as f32 - 2.0).collect();
+    let (reward, done) = (vec![1.0f32; 32], vec![0.0f32; 32]);
+    let batch = Batch {
+        obs: &obs,
+        action: &action,
+        reward: &reward,
+        next_obs: &obs,
+        done: &done,
+    };
+    let q_after_training = |gamma: Option<f32>| {
+        let td3 = Td3::new(
+            3,
+            ActionBounds::symmetric(1, 2.0),
+            &config,
+            Backend::Flex,
+            5,
+        );
+        let mut td3 = match gamma {
+            Some(g) => td3.with_discount(g),
+            None => td3,
+        };
+        let mut q = 0.0;
+        for _ in 0..400 {
+            q = td3.update(&batch).unwrap().q_mean;
+        }
+        q
+    };
+    let (config_gamma, half) = (q_after_training(None), q_after_training(Some(0.5)));
+    assert!((half - 2.0).abs() < 0.3, "gamma 0.5: Q {half}, expected 2");
+    assert!(
+        (config_gamma - 10.0).abs() < 1.5,
+        "gamma 0.9: Q {config_gamma}, expected 10"
+    );
+}

@@ -68,8 +68,11 @@ pub struct Td3Config {
     pub actor_lr: f64,
     /// Learning rate of both levels' critics (Table II: 1e-3).
     pub critic_lr: f64,
-    /// Discount factor gamma of both levels (Table II: 0.99).
+    /// Discount factor gamma of the high level (Table II: 0.99, both levels).
     pub discount: f32,
+    /// Discount factor gamma of the low level (Table II: 0.99; HRAC's and HIGL's controllers use
+    /// 0.95, a horizon of about one subgoal interval of 20 steps).
+    pub low_discount: f32,
     /// Polyak averaging factor of the target networks.
     pub tau: f32,
     /// Minibatch size of one update.
@@ -111,6 +114,7 @@ impl Default for Td3Config {
             actor_lr: 1e-4,
             critic_lr: 1e-3,
             discount: 0.99,
+            low_discount: 0.99,
             tau: 0.005,
             batch_size: 128,
             hidden: 300,

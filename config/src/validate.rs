@@ -77,6 +77,7 @@ impl Config {
         positive("td3.actor_lr", t.actor_lr)?;
         positive("td3.critic_lr", t.critic_lr)?;
         unit_interval("td3.discount", t.discount.into())?;
+        unit_interval("td3.low_discount", t.low_discount.into())?;
         unit_interval("td3.tau", t.tau.into())?;
         positive("td3.tau", t.tau.into())?;
         at_least_one("td3.batch_size", t.batch_size as u64)?;
