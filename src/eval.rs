@@ -8,7 +8,6 @@ use clap::Args;
 use csr_actor::node::evaluate;
 use csr_actor::policies::Policies;
 use csr_protocol::{EpisodeChunk, EvalRequest};
-use csr_tasks::TaskOptions;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
@@ -21,7 +20,7 @@ pub struct EvalArgs {
     #[arg(long)]
     checkpoint: PathBuf,
     /// Evaluation episodes (paper: 10).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..))]
     episodes: u32,
     /// Seed of the evaluation episodes.
     #[arg(long, default_value_t = 0)]
@@ -36,6 +35,14 @@ pub struct EvalArgs {
 
 /// Runs `csr eval`.
 pub fn run(args: EvalArgs) -> Result<(), CliError> {
+    let checkpoint = csr_learner::checkpoint::checkpoint_dir(&args.checkpoint);
+    if args.checkpoint.join(crate::run_folder::RUN_FILE).is_file() && !checkpoint.is_dir() {
+        return Err(CliError::Usage(anyhow::anyhow!(
+            "--checkpoint {}: the run has no checkpoint yet (one is written every \
+             learner.checkpoint_every_steps env steps and when the learner stops)",
+            args.checkpoint.display()
+        )));
+    }
     let config = csr_learner::checkpoint::load_config(&args.checkpoint)
         .map_err(|e| CliError::Usage(e.into()))?;
     let shapes = csr_learner::run_shapes(&config).map_err(|e| CliError::Usage(e.into()))?;
@@ -47,14 +54,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     .map_err(|e| CliError::Usage(e.into()))?;
     let mut policies =
         Policies::from_bundle(&config, &bundle).context("loading the checkpoint's networks")?;
-    let mut task = csr_tasks::make(
-        &config.task.name,
-        TaskOptions {
-            distractors: config.task.distractors,
-            ..TaskOptions::default()
-        },
-    )
-    .context("building the task")?;
+    let mut task = csr_tasks::from_config(&config.task).context("building the task")?;
     let request = EvalRequest {
         id: args.seed,
         policy_version: bundle.version,

@@ -1,13 +1,13 @@
 //! `csr learner`: the learner process of a run.
 
-use std::path::PathBuf;
-
+use anyhow::Context;
 use clap::Args;
 use csr_learner::{LearnerOptions, run};
 use csr_protocol::RunAddress;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
+use crate::run_folder::{self, RunDirArg, RunRecord};
 
 /// Flags of `csr learner`.
 #[derive(Debug, Args)]
@@ -23,9 +23,8 @@ pub struct LearnerArgs {
     /// Run id: the `csr/<run-id>/...` key space actors join.
     #[arg(long, default_value = "main")]
     run_id: String,
-    /// Run folder (metrics, checkpoint).
-    #[arg(long, default_value = "runs/main")]
-    run_dir: PathBuf,
+    #[command(flatten)]
+    run: RunDirArg,
     /// Stop after this many environment steps (overrides `learner.total_env_steps`).
     #[arg(long)]
     steps: Option<u64>,
@@ -43,6 +42,13 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
     if let Some(seed) = args.seed {
         config.learner.seed = seed;
     }
+    let run_dir = args.run.path(&config);
+    run_folder::claim(&run_dir, args.run.overwrite)?;
+    crate::log_file::open(&run_dir.join(run_folder::LOG_FILE))
+        .with_context(|| format!("opening the log file in {}", run_dir.display()))?;
+    let record = RunRecord::of_this_process(&config, &args.config.overrides);
+    run_folder::write_start(&run_dir, &config, &record)?;
+    tracing::info!(run_dir = %run_dir.display(), "run folder ready");
     let stop = crate::shutdown::stop_flag()?;
     let options = LearnerOptions {
         config,
@@ -51,7 +57,7 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
             listen: args.listen,
             connect: args.connect,
         },
-        run_dir: args.run_dir,
+        run_dir,
     };
     let summary = run(&options, stop).map_err(|e| CliError::Runtime(e.into()))?;
     eprintln!(

@@ -8,14 +8,22 @@ mod bench;
 mod config_arg;
 mod eval;
 mod learner;
+mod log_file;
 mod plot;
+mod run_folder;
 mod shutdown;
 mod tasks;
 mod train;
 
+use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use tracing_subscriber::prelude::*;
+
+/// The log filter when `RUST_LOG` is not set: our own info lines, only zenoh's errors (its
+/// scouting and session lines are for debugging the transport: `RUST_LOG=info,zenoh=info`).
+const DEFAULT_LOG_FILTER: &str = "info,zenoh=error";
 
 /// Hierarchical RL with Causal Subgoal Representations, trained by actors and a learner over Zenoh.
 #[derive(Debug, Parser)]
@@ -61,12 +69,20 @@ impl From<anyhow::Error> for CliError {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG_FILTER));
+    tracing_subscriber::registry()
+        .with(filter)
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_ansi(std::io::stderr().is_terminal()),
         )
-        .with_writer(std::io::stderr)
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(log_file::RunLog)
+                .with_ansi(false),
+        )
         .init();
     let cli = Cli::parse();
     // Every subcommand runs its networks on this thread.

@@ -1,7 +1,6 @@
 //! `csr train`: the main job. Starts one learner and N actor processes of this same binary on
 //! this machine, connected over loopback TCP (no router, no multicast), and waits for them.
 
-use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -10,6 +9,7 @@ use clap::Args;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
+use crate::run_folder::{self, RunDirArg};
 
 /// Flags of `csr train`.
 #[derive(Debug, Args)]
@@ -23,9 +23,8 @@ pub struct TrainArgs {
     /// `learner.total_env_steps`.
     #[arg(long)]
     steps: Option<u64>,
-    /// Run folder (checkpoints, metrics, logs); default `runs/<task>-<unix time>`.
-    #[arg(long)]
-    run_dir: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunDirArg,
     /// Seed of the run; overrides `learner.seed`.
     #[arg(long)]
     seed: Option<u64>,
@@ -33,23 +32,31 @@ pub struct TrainArgs {
 
 /// Runs `csr train`.
 pub fn run(args: TrainArgs) -> Result<(), CliError> {
-    let config = load_config(&args.config)?;
+    let mut config = load_config(&args.config)?;
     if args.actors == 0 {
         return Err(CliError::Usage(anyhow!("--actors must be at least 1")));
     }
+    if let Some(seed) = args.seed {
+        config.learner.seed = seed;
+    }
+    let run_dir = args.run.path(&config);
+    // Refused here, before anything starts; the learner then finds the folder free.
+    run_folder::claim(&run_dir, args.run.overwrite)?;
     let stamp = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let run_dir = args
-        .run_dir
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{stamp}", config.task.name)));
     let run_id = format!("train-{stamp}-{}", std::process::id());
     let endpoint = csr_protocol::free_loopback_endpoint().context("picking a loopback port")?;
     let exe = std::env::current_exe().context("locating the csr binary")?;
     eprintln!("run folder: {}", run_dir.display());
 
     let mut learner = Command::new(&exe);
+    let command: Vec<String> = std::env::args().collect();
     learner
+        .env(
+            run_folder::LAUNCHER_ENV,
+            serde_json::to_string(&command).context("recording the command line")?,
+        )
         .arg("learner")
         .args(args.config.to_args())
         .arg("--run-dir")

@@ -58,6 +58,30 @@ fn spawn(args: &[&str], log: &Path) -> Child {
         .unwrap()
 }
 
+/// `csr learner` on `endpoint` for run `run_id` into `run_dir`, with `extra` flags.
+fn spawn_learner(
+    config: &Path,
+    endpoint: &str,
+    run_id: &str,
+    run_dir: &Path,
+    extra: &[&str],
+    log: &Path,
+) -> Child {
+    let mut args = vec![
+        "learner",
+        "--config",
+        config.to_str().unwrap(),
+        "--listen",
+        endpoint,
+        "--run-id",
+        run_id,
+        "--run-dir",
+        run_dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    spawn(&args, log)
+}
+
 /// Rows `(env_step, key, value)` of a run's metrics.csv.
 fn metrics(run_dir: &Path) -> Vec<(u64, String, f64)> {
     let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else {
@@ -121,30 +145,15 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     let dir = scratch("distributed");
     let config = small_config(&dir);
     let run_dir = dir.join("run");
-    let endpoint = {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        format!("tcp/127.0.0.1:{port}")
-    };
+    let endpoint = csr_protocol::free_loopback_endpoint().unwrap();
     let run_id = format!("it{}", std::process::id());
     let learner_log = dir.join("learner.log");
-    let mut learner = spawn(
-        &[
-            "learner",
-            "--config",
-            config.to_str().unwrap(),
-            "--listen",
-            &endpoint,
-            "--run-id",
-            &run_id,
-            "--run-dir",
-            run_dir.to_str().unwrap(),
-            "--steps",
-            &TOTAL_STEPS.to_string(),
-        ],
+    let mut learner = spawn_learner(
+        &config,
+        &endpoint,
+        &run_id,
+        &run_dir,
+        &["--steps", &TOTAL_STEPS.to_string()],
         &learner_log,
     );
     let actor = |id: &str| {
@@ -231,8 +240,8 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     // actors overshoot it by at most the episode each had started.
     let summary = log_text(&learner_log);
     let received: u64 = summary
-        .split("learner: ")
-        .nth(1)
+        .lines()
+        .find_map(|line| line.strip_prefix("learner: "))
         .and_then(|rest| rest.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no learner summary in the log:\n{summary}"));
@@ -415,4 +424,193 @@ fn eval_of_a_missing_checkpoint_is_a_clear_usage_error() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("/nonexistent/run"), "{stderr}");
+}
+
+/// `transport/rejected_messages` and `replay/low_size` as the learner last recorded them.
+fn intake_counters(run_dir: &Path) -> (f64, f64) {
+    let rows = metrics(run_dir);
+    let last = |key| values(&rows, key).last().copied().unwrap_or(-1.0);
+    (last("transport/rejected_messages"), last("replay/low_size"))
+}
+
+#[test]
+fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
+    use csr_protocol::bench::sample_chunk;
+    use csr_protocol::{
+        ActorStats, Codec, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION,
+        free_loopback_endpoint, open, peer_config,
+    };
+
+    let dir = scratch("intake");
+    let config_path = small_config(&dir);
+    let config = csr_config::Config::load(&config_path).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    let run_dir = dir.join("run");
+    let endpoint = free_loopback_endpoint().unwrap();
+    let run_id = format!("intake{}", std::process::id());
+    let log = dir.join("learner.log");
+    let mut learner = spawn_learner(&config_path, &endpoint, &run_id, &run_dir, &[], &log);
+    const STEPS: usize = 50;
+    let episode = |actor: &str, id: u64| EpisodeChunk {
+        actor_id: actor.into(),
+        episode_id: id,
+        ..sample_chunk(&shapes, STEPS)
+    };
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let session = open(peer_config(&[], std::slice::from_ref(&endpoint)).unwrap())
+            .await
+            .unwrap();
+        let keys = Keys::new(&run_id).unwrap();
+        let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
+        let hello = Hello {
+            protocol_version: PROTOCOL_VERSION,
+            actor_id: "tester".into(),
+            instance: 1,
+            shapes: shapes.clone(),
+            host: "localhost".into(),
+            pid: std::process::id(),
+        };
+        node.fetch_latest_bundle(&hello, Duration::from_secs(60))
+            .await
+            .unwrap();
+        let mine = node
+            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
+            .await
+            .unwrap();
+        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        mine.put(&episode("tester", 0)).await.unwrap();
+        wait_for("the first episode", Duration::from_secs(30), || {
+            intake_counters(&run_dir) == (0.0, STEPS as f64)
+        });
+
+        // 1. The same episode again.
+        mine.put(&episode("tester", 0)).await.unwrap();
+        // 2. Finite but extreme values (they would make every loss NaN).
+        let mut extreme = episode("tester", 1);
+        extreme.observations.iter_mut().for_each(|v| *v = 3e38);
+        mine.put(&extreme).await.unwrap();
+        // 3. Another actor's id on this actor's key.
+        mine.put(&episode("someone-else", 2)).await.unwrap();
+        // 4. An actor that never said hello, on its own key.
+        let stranger = node
+            .publisher::<EpisodeChunk>(keys.episodes("stranger").unwrap())
+            .await
+            .unwrap();
+        stranger
+            .wait_matched(Duration::from_secs(10))
+            .await
+            .unwrap();
+        stranger.put(&episode("stranger", 0)).await.unwrap();
+        // 5. Ids that would break a metric key, sent as raw bytes past the key builder.
+        let codec = Codec::default();
+        let comma_stats = ActorStats {
+            actor_id: "a,b".into(),
+            env_steps: 1,
+            episodes: 1,
+            steps_per_second: 1.0,
+            policy_version: 0,
+            version_lag: 0,
+            throttled_seconds: 0.0,
+            rejected_messages: 0,
+        };
+        let raw_key = format!("csr/{run_id}/stats/a,b");
+        let bytes = codec.encode(&comma_stats).unwrap();
+        node.session().put(&raw_key, bytes).await.unwrap();
+        let bytes = codec.encode(&episode("a,b", 0)).unwrap();
+        node.session()
+            .put(format!("csr/{run_id}/episodes/a,b"), bytes)
+            .await
+            .unwrap();
+        // A good episode after all that: the learner takes it and records its counters.
+        mine.put(&episode("tester", 3)).await.unwrap();
+    });
+    wait_for(
+        "the refusals to be counted",
+        Duration::from_secs(30),
+        || intake_counters(&run_dir).1 == (2 * STEPS) as f64,
+    );
+    let (rejected, low_size) = intake_counters(&run_dir);
+    assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
+    assert_eq!(rejected, 6.0, "log:\n{}", log_text(&log));
+    assert!(
+        learner.try_wait().unwrap().is_none(),
+        "the learner died; log:\n{}",
+        log_text(&log)
+    );
+    let text = log_text(&log);
+    for expected in [
+        "Duplicate",
+        "Implausible",
+        "observations holds 3e38",
+        "Unannounced",
+    ] {
+        assert!(
+            text.contains(expected),
+            "{expected} not in the log:\n{text}"
+        );
+    }
+    // The run folder says what produced it, in plain text.
+    let record: toml::Table = std::fs::read_to_string(run_dir.join("run.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    for key in ["command", "learner_command", "csr_version", "seed", "hostname", "start_time"] {
+        assert!(record.contains_key(key), "run.toml lacks {key}: {record}");
+    }
+    assert_eq!(record["command"][0].as_str(), Some(CSR));
+    csr_config::Config::load(run_dir.join("config.toml")).unwrap();
+    let run_log = log_text(&run_dir.join("learner.log"));
+    assert!(run_log.contains("refused an episode chunk"), "{run_log}");
+    assert!(!run_log.contains('\u{1b}'), "colour codes in the log file");
+    learner.kill().unwrap();
+    learner.wait().unwrap();
+}
+
+#[test]
+fn a_run_folder_that_holds_a_run_is_refused_unless_overwrite() {
+    let dir = scratch("run-folder");
+    let config = small_config(&dir);
+    let run_dir = dir.join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    std::fs::write(run_dir.join("metrics.csv"), "env_step,wall_seconds,key,value\n").unwrap();
+    std::fs::write(run_dir.join("notes.txt"), "kept").unwrap();
+    for command in ["train", "learner"] {
+        let out = Command::new(CSR)
+            .args([command, "--config", config.to_str().unwrap()])
+            .args(["--run-dir", run_dir.to_str().unwrap(), "--steps", "1"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{command}: {stderr}");
+        assert!(
+            stderr.contains("already holds a run (metrics.csv)") && stderr.contains("--overwrite"),
+            "{command}: {stderr}"
+        );
+    }
+    // --overwrite clears the old run (and only it) and starts the new one there.
+    let log = dir.join("learner.log");
+    let mut learner = spawn(
+        &[
+            "learner",
+            "--config",
+            config.to_str().unwrap(),
+            "--listen",
+            &csr_protocol::free_loopback_endpoint().unwrap(),
+            "--run-dir",
+            run_dir.to_str().unwrap(),
+            "--overwrite",
+        ],
+        &log,
+    );
+    wait_for("run.toml", Duration::from_secs(30), || {
+        run_dir.join("run.toml").is_file()
+    });
+    learner.kill().unwrap();
+    learner.wait().unwrap();
+    assert!(!run_dir.join("metrics.csv").exists() || metrics(&run_dir).is_empty());
+    assert_eq!(
+        std::fs::read_to_string(run_dir.join("notes.txt")).unwrap(),
+        "kept"
+    );
 }

@@ -10,7 +10,7 @@ use csr_protocol::{
     ActorStats, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult,
     Hello, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo, Subscriber,
 };
-use csr_tasks::{Task, TaskOptions};
+use csr_tasks::Task;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -105,13 +105,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         options.join_timeout,
     ))?;
     let config = Config::from_toml_str(&info.config_toml, "the learner's run config")?;
-    let mut task = csr_tasks::make(
-        &config.task.name,
-        TaskOptions {
-            distractors: config.task.distractors,
-            ..TaskOptions::default()
-        },
-    )?;
+    let mut task = csr_tasks::from_config(&config.task)?;
     let shapes = crate::shapes(&config, &task);
     shapes.check(&info.shapes)?;
     let node = Node::new(session, keys.clone(), codec, shapes.clone());

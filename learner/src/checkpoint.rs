@@ -21,12 +21,13 @@ pub const STATE_FILE: &str = "state.toml";
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// A file could not be written or read.
-    #[error("checkpoint file {path}: {source}")]
+    // `cause` is not marked as the error's source: `{:#}` would print it twice.
+    #[error("checkpoint file {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: io::Error,
+        cause: io::Error,
     },
     /// The config stored in the checkpoint is invalid.
     #[error(transparent)]
@@ -37,15 +38,16 @@ pub enum CheckpointError {
 }
 
 fn io_error(path: &Path) -> impl FnOnce(io::Error) -> CheckpointError + '_ {
-    move |source| CheckpointError::Io {
+    move |cause| CheckpointError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     }
 }
 
-/// The checkpoint folder of a run folder (or the folder itself if it already is one).
+/// The checkpoint folder of a run folder (or the folder itself if it already is one: it holds
+/// the state file; a run folder has a `config.toml` of its own too).
 pub fn checkpoint_dir(run_or_checkpoint: &Path) -> PathBuf {
-    if run_or_checkpoint.join(CONFIG_FILE).is_file() {
+    if run_or_checkpoint.join(STATE_FILE).is_file() {
         run_or_checkpoint.to_path_buf()
     } else {
         run_or_checkpoint.join(CHECKPOINT_DIR)
@@ -105,7 +107,7 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
         .and_then(|v| v.trim().parse().ok())
         .ok_or_else(|| CheckpointError::Io {
             path: state_path.clone(),
-            source: io::Error::new(io::ErrorKind::InvalidData, "no `version = N` line"),
+            cause: io::Error::new(io::ErrorKind::InvalidData, "no `version = N` line"),
         })?;
     Ok(Bundle {
         version,

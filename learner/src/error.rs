@@ -15,6 +15,20 @@ pub enum LearnerError {
     /// A checkpoint could not be written.
     #[error(transparent)]
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    /// A loss went NaN or infinite: training stopped before the weights were broadcast or
+    /// checkpointed, so the last checkpoint is the last good state.
+    #[error(
+        "losses/{term} is {value} after {env_steps} env steps: training stopped; the last \
+         checkpoint (if any) holds the last good weights"
+    )]
+    NonFiniteLoss {
+        /// The loss's metric name.
+        term: &'static str,
+        /// Its value.
+        value: f32,
+        /// Env steps taken when it happened.
+        env_steps: u64,
+    },
     /// Metrics could not be written, or the async runtime could not start.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),

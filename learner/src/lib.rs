@@ -8,7 +8,8 @@
 //!   checkpoints.
 //! - [`trainer::Trainer`]: the learning state and the per-episode schedule (lines 16-22), with
 //!   no networking: both TD3 levels, the representation, RND, visit counts, buffers.
-//! - [`assembly`]: chunks back into whole episodes; [`transitions`]: episodes into the two
+//! - [`intake`]: what the learner refuses of an actor's chunks beyond the wire checks;
+//!   [`assembly`]: chunks back into whole episodes; [`transitions`]: episodes into the two
 //!   replay buffers; [`hierarchy`]: the low-level batch relabelled with the current `phi_c`.
 //! - [`replay::ReplayBuffer`]: a fixed-capacity ring buffer in flat column storage.
 //! - [`rate_limiter::RateLimiter`]: the Reverb-style ratio of updates to env steps.
@@ -21,6 +22,7 @@ pub mod checkpoint;
 pub mod diagnostics;
 mod error;
 pub mod hierarchy;
+pub mod intake;
 pub mod intrinsic;
 pub mod metrics;
 pub mod node;

@@ -20,8 +20,9 @@
 //! | `charts/SPS` | env steps received per second, all actors | E / wall seconds |
 //! | `charts/episodic_return` | external return of a finished training episode | Σ_t r_t |
 //! | `charts/episodic_length` | steps of a finished training episode | T |
-//! | `charts/success_rate` | share of recent training episodes that reached the goal | successes / episodes |
-//! | `charts/intrinsic_reward` | mean RND bonus added in an episode | mean_t min{r_max, ‖ψ_pre(φ_c(s)) − ψ_tar(φ_c(s))‖²} (eq. 11) |
+//! | `charts/success_rate` | share of the last [`SUCCESS_WINDOW`] training episodes (fewer at the start) that reached the goal | successes / episodes |
+//! | `charts/episode_success` | whether a finished training episode reached the goal | 0 or 1 |
+//! | `charts/intrinsic_reward` | RND bonus summed over a training episode, as the actor computed it | Σ_t min{r_max, ‖ψ_pre(φ_c(s)) − ψ_tar(φ_c(s))‖²} (eq. 11) |
 //! | `eval/success_rate` | share of evaluation episodes (deterministic policy) that reached the goal; the paper's curve | successes / eval_episodes |
 //! | `eval/episodic_return` | mean external return of the evaluation episodes | mean Σ_t r_t |
 //! | `losses/low_critic_loss` | low-level TD3 twin-critic loss | E[(Q_1(s,a) − y)² + (Q_2(s,a) − y)²], y = r + γ(1 − d) min_j Q'_j(s', π'(s') + ε) |
@@ -60,6 +61,38 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// Training episodes in the rolling `charts/success_rate`.
+pub const SUCCESS_WINDOW: usize = 100;
+
+/// The mean of the last `window` values pushed (of all of them while fewer).
+#[derive(Debug, Clone)]
+pub struct RollingMean {
+    window: usize,
+    values: std::collections::VecDeque<f64>,
+    sum: f64,
+}
+
+impl RollingMean {
+    /// An empty mean over the last `window` values (`window` at least 1).
+    pub fn new(window: usize) -> Self {
+        Self {
+            window: window.max(1),
+            values: std::collections::VecDeque::new(),
+            sum: 0.0,
+        }
+    }
+
+    /// Adds `value` and returns the mean of the window.
+    pub fn push(&mut self, value: f64) -> f64 {
+        self.values.push_back(value);
+        self.sum += value;
+        if self.values.len() > self.window {
+            self.sum -= self.values.pop_front().expect("longer than the window");
+        }
+        self.sum / self.values.len() as f64
+    }
+}
+
 /// File name of the CSV under the run folder.
 const CSV_FILE_NAME: &str = "metrics.csv";
 
@@ -69,6 +102,8 @@ pub struct Metrics {
     csv: csv::CsvWriter,
     events: tensorboard::EventWriter,
     start: Instant,
+    /// Scalars whose key could not be written (see [`Metrics::scalar`]).
+    skipped: u64,
 }
 
 impl Metrics {
@@ -81,6 +116,7 @@ impl Metrics {
             csv: csv::CsvWriter::open(&csv_path(run_dir))?,
             events: tensorboard::EventWriter::create(run_dir)?,
             start: Instant::now(),
+            skipped: 0,
         })
     }
 
@@ -91,21 +127,29 @@ impl Metrics {
 
     /// Records `value` of `key` at `env_step` (buffered until [`flush`](Self::flush)).
     ///
-    /// TensorBoard stores the value as `f32`, the CSV as written.
+    /// TensorBoard stores the value as `f32`, the CSV as written. A key that holds a comma,
+    /// quote or line break (it would break the CSV) is not written but skipped, logged and
+    /// counted ([`skipped`](Self::skipped)): a metric must never end a run.
     ///
     /// # Errors
-    /// `InvalidInput` if `key` holds a comma, quote or line break (it would break the CSV);
-    /// otherwise any write error.
+    /// Any write error.
     pub fn scalar(&mut self, key: &str, env_step: u64, value: f64) -> io::Result<()> {
         if key.contains([',', '"', '\n', '\r']) {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!("metric key {key:?} holds a CSV separator"),
-            ));
+            self.skipped += 1;
+            tracing::warn!(
+                key,
+                "metric key holds a CSV separator; the scalar is skipped"
+            );
+            return Ok(());
         }
         let wall_seconds = self.start.elapsed().as_secs_f64();
         self.csv.row(env_step, wall_seconds, key, value)?;
         self.events.scalar(key, env_step, value as f32)
+    }
+
+    /// Scalars skipped so far because their key could not be written.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
     }
 
     /// Writes everything buffered to both files.
@@ -171,10 +215,32 @@ mod tests {
     }
 
     #[test]
-    fn keys_that_would_break_the_csv_are_refused() {
+    fn rolling_mean_covers_the_last_window() {
+        let mut mean = RollingMean::new(3);
+        let got: Vec<f64> = [1.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+            .into_iter()
+            .map(|v| mean.push(v))
+            .collect();
+        // 1/1, 1/2, 1/3, then windows (0,0,1), (0,1,1), (1,1,1).
+        let want = [1.0, 0.5, 1.0 / 3.0, 1.0 / 3.0, 2.0 / 3.0, 1.0];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+    }
+
+    #[test]
+    fn keys_that_would_break_the_csv_are_skipped_and_counted() {
         let dir = tempfile::tempdir().unwrap();
         let mut metrics = Metrics::create(dir.path()).unwrap();
-        let err = metrics.scalar("a,b", 0, 1.0).unwrap_err();
-        assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
+        for bad in ["a,b", "q\"", "l\nm"] {
+            metrics.scalar(bad, 0, 1.0).unwrap();
+        }
+        metrics.scalar(keys::SPS, 1, 2.0).unwrap();
+        metrics.flush().unwrap();
+        assert_eq!(metrics.skipped(), 3);
+        let csv = std::fs::read_to_string(csv_path(dir.path())).unwrap();
+        let rows: Vec<&str> = csv.lines().skip(1).collect();
+        assert_eq!(rows.len(), 1, "{csv}");
+        assert!(rows[0].ends_with(",charts/SPS,2"), "{csv}");
     }
 }

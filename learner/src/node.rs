@@ -11,17 +11,20 @@ use std::time::{Duration, Instant};
 use csr_config::Config;
 use csr_protocol::{
     ActorStats, AliveWatcher, BundleServer, Codec, Control, Credit, EpisodeChunk, EvalRequest,
-    EvalResult, Node, Presence, Publisher, RunAddress, RunInfo, Shapes, Subscriber,
+    EvalResult, Node, Presence, Publisher, RejectReason, RunAddress, RunInfo, Shapes, Subscriber,
 };
-use csr_tasks::TaskOptions;
 use zenoh::query::Queryable;
 
 use crate::assembly::{Assembled, EpisodeAssembler};
 use crate::checkpoint;
 use crate::error::LearnerError;
-use crate::metrics::{Metrics, keys};
+use crate::intake::{ChunkOrder, Limits, Refusal};
+use crate::metrics::{Metrics, RollingMean, SUCCESS_WINDOW, keys};
 use crate::progress::Progress;
 use crate::trainer::Trainer;
+
+/// How often the learner writes its buffered metrics to disk.
+const METRICS_FLUSH_INTERVAL: Duration = Duration::from_secs(2);
 
 /// How long an evaluation may wait for its results before it is recorded as it stands.
 const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
@@ -57,6 +60,19 @@ struct KnownActor {
     instance: u64,
     received_steps: u64,
     last_lag: u64,
+    /// The last chunk taken from this instance (duplicates and replays are refused).
+    order: ChunkOrder,
+}
+
+impl KnownActor {
+    fn new(instance: u64) -> Self {
+        Self {
+            instance,
+            received_steps: 0,
+            last_lag: 0,
+            order: ChunkOrder::default(),
+        }
+    }
 }
 
 /// An evaluation waiting for its results.
@@ -73,14 +89,7 @@ struct PendingEval {
 
 /// The shapes of a run: from the task the config names.
 pub fn run_shapes(config: &Config) -> Result<Shapes, LearnerError> {
-    let task = csr_tasks::make(
-        &config.task.name,
-        TaskOptions {
-            distractors: config.task.distractors,
-            ..TaskOptions::default()
-        },
-    )?;
-    let spec = task.spec();
+    let spec = csr_tasks::spec_of(&config.task)?;
     Ok(Shapes {
         task: config.task.name.clone(),
         obs_dim: spec.obs_dim,
@@ -113,6 +122,8 @@ struct Learner<'a> {
     metrics: Metrics,
     progress: Progress,
     assembler: EpisodeAssembler,
+    limits: Limits,
+    recent_successes: RollingMean,
     actors: HashMap<String, KnownActor>,
     pending_eval: Option<PendingEval>,
     next_eval: u64,
@@ -121,6 +132,7 @@ struct Learner<'a> {
     next_checkpoint: u64,
     credits_due: bool,
     last_credit: Instant,
+    last_flush: Instant,
     dropped_steps: u64,
     started: Instant,
     updates_since: (Instant, u64),
@@ -145,6 +157,7 @@ pub fn run(
         learner.grant_credits()?;
         learner.record_actor_stats()?;
         learner.evaluate()?;
+        learner.flush_metrics()?;
         if learner.trainer.env_steps() >= learner.next_checkpoint {
             checkpoint::save(&learner.trainer, &options.run_dir)?;
             let every = learner.config.learner.checkpoint_every_steps;
@@ -187,6 +200,7 @@ impl<'a> Learner<'a> {
             })
         })?;
         let trainer = Trainer::new(config, shapes.clone())?;
+        let limits = Limits::new(config, &csr_tasks::spec_of(&config.task)?);
         runtime.block_on(channels.bundles.publish(&trainer.bundle()?))?;
         tracing::info!(
             run = %options.address.run_id,
@@ -202,6 +216,8 @@ impl<'a> Learner<'a> {
             metrics: Metrics::create(&options.run_dir)?,
             progress: Progress::new(config.learner.total_env_steps),
             assembler: EpisodeAssembler::new(shapes.obs_dim),
+            limits,
+            recent_successes: RollingMean::new(SUCCESS_WINDOW),
             actors: HashMap::new(),
             pending_eval: None,
             next_eval: config.learner.eval_every_steps,
@@ -210,6 +226,7 @@ impl<'a> Learner<'a> {
             next_checkpoint: config.learner.checkpoint_every_steps,
             credits_due: true,
             last_credit: Instant::now(),
+            last_flush: Instant::now(),
             dropped_steps: 0,
             started: Instant::now(),
             updates_since: (Instant::now(), 0),
@@ -220,19 +237,13 @@ impl<'a> Learner<'a> {
     /// known id is a restart: its old partial episode is dropped.
     fn admit_actors(&mut self) {
         while let Some(hello) = self.channels.bundles.try_hello() {
-            let fresh = KnownActor {
-                instance: hello.instance,
-                received_steps: 0,
-                last_lag: 0,
-            };
-            let known = self.actors.entry(hello.actor_id.clone()).or_insert(fresh);
+            let known = self
+                .actors
+                .entry(hello.actor_id.clone())
+                .or_insert_with(|| KnownActor::new(hello.instance));
             if known.instance != hello.instance {
                 tracing::info!(actor = %hello.actor_id, "actor restarted");
-                *known = KnownActor {
-                    instance: hello.instance,
-                    received_steps: 0,
-                    last_lag: 0,
-                };
+                *known = KnownActor::new(hello.instance);
                 self.dropped_steps += self.assembler.forget(&hello.actor_id) as u64;
             }
             self.credits_due = true;
@@ -276,10 +287,19 @@ impl<'a> Learner<'a> {
         let Some(chunk) = chunk.transpose()? else {
             return Ok(());
         };
-        let lag = self.trainer.version().saturating_sub(chunk.policy_version);
-        if let Some(actor) = self.actors.get_mut(&chunk.actor_id) {
-            actor.received_steps += chunk.steps() as u64;
-            actor.last_lag = lag;
+        // A hello may have arrived while this call waited for the chunk.
+        self.admit_actors();
+        if let Err(refusal) = self.admit_chunk(&chunk) {
+            self.channels.node.rejections().add(refusal.reason);
+            tracing::warn!(
+                actor = %chunk.actor_id,
+                episode = chunk.episode_id,
+                chunk = chunk.chunk_index,
+                reason = ?refusal.reason,
+                detail = %refusal.detail,
+                "refused an episode chunk"
+            );
+            return Ok(());
         }
         let episode = match self.assembler.push(chunk) {
             Assembled::Pending => return Ok(()),
@@ -295,11 +315,10 @@ impl<'a> Learner<'a> {
         let metrics = &mut self.metrics;
         metrics.scalar(keys::EPISODIC_RETURN, step, sum(&episode.rewards))?;
         metrics.scalar(keys::EPISODIC_LENGTH, step, episode.steps() as f64)?;
-        metrics.scalar(
-            keys::SUCCESS_RATE,
-            step,
-            f64::from(u8::from(episode.success)),
-        )?;
+        let success = f64::from(u8::from(episode.success));
+        metrics.scalar(keys::EPISODE_SUCCESS, step, success)?;
+        let rate = self.recent_successes.push(success);
+        metrics.scalar(keys::SUCCESS_RATE, step, rate)?;
         metrics.scalar(
             keys::INTRINSIC_REWARD,
             step,
@@ -307,6 +326,16 @@ impl<'a> Learner<'a> {
         )?;
 
         let report = self.trainer.train_round()?;
+        if let Some((term, value)) = report.non_finite_loss() {
+            // Nothing of this round leaves the learner; the actors are told to stop.
+            self.runtime
+                .block_on(self.channels.control.put(&Control::Stop))?;
+            return Err(LearnerError::NonFiniteLoss {
+                term,
+                value,
+                env_steps: self.trainer.env_steps(),
+            });
+        }
         for (term, value) in &report.losses {
             metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
         }
@@ -319,7 +348,7 @@ impl<'a> Learner<'a> {
             self.runtime
                 .block_on(self.channels.bundles.publish(&bundle))?;
         }
-        record_round(
+        let lag = record_round(
             &mut self.metrics,
             &self.trainer,
             &self.actors,
@@ -328,8 +357,44 @@ impl<'a> Learner<'a> {
             self.started,
             &mut self.updates_since,
         )?;
+        if let Some(lag) = lag {
+            self.progress.set_version_lag(lag);
+        }
         self.progress.set_env_steps(step);
         self.credits_due = true;
+        Ok(())
+    }
+
+    /// Writes the buffered metrics every [`METRICS_FLUSH_INTERVAL`], so that `metrics.csv` and
+    /// TensorBoard are never more than that behind.
+    fn flush_metrics(&mut self) -> Result<(), LearnerError> {
+        if self.last_flush.elapsed() >= METRICS_FLUSH_INTERVAL {
+            self.metrics.flush()?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// The intake rules of [`crate::intake`]; an admitted chunk is counted to its actor.
+    fn admit_chunk(&mut self, chunk: &EpisodeChunk) -> Result<(), Refusal> {
+        let Some(actor) = self.actors.get_mut(&chunk.actor_id) else {
+            return Err(Refusal {
+                reason: RejectReason::Unannounced,
+                detail: "no hello from this actor (or it left)".into(),
+            });
+        };
+        self.limits.check(chunk).map_err(|detail| Refusal {
+            reason: RejectReason::Implausible,
+            detail,
+        })?;
+        if !actor.order.advance(chunk) {
+            return Err(Refusal {
+                reason: RejectReason::Duplicate,
+                detail: "this chunk or a later one was already taken".into(),
+            });
+        }
+        actor.received_steps += chunk.steps() as u64;
+        actor.last_lag = self.trainer.version().saturating_sub(chunk.policy_version);
         Ok(())
     }
 
@@ -489,7 +554,8 @@ impl<'a> Learner<'a> {
     }
 }
 
-/// The per-round metrics: replay sizes, rate limiter, version lag, transport health.
+/// The per-round metrics: replay sizes, rate limiter, version lag, transport health. Returns
+/// the mean version lag over the actors, if any is known.
 fn record_round(
     metrics: &mut Metrics,
     trainer: &Trainer,
@@ -498,7 +564,7 @@ fn record_round(
     rejected: u64,
     started: Instant,
     updates_since: &mut (Instant, u64),
-) -> Result<(), LearnerError> {
+) -> Result<Option<f64>, LearnerError> {
     let step = trainer.env_steps();
     let (low, high) = trainer.replay_sizes();
     metrics.scalar(keys::REPLAY_LOW_SIZE, step, low as f64)?;
@@ -522,11 +588,13 @@ fn record_round(
         step as f64 / started.elapsed().as_secs_f64().max(1e-9),
     )?;
     let lags: Vec<u64> = actors.values().map(|a| a.last_lag).collect();
+    let mut mean_lag = None;
     if let (Some(min), Some(max)) = (lags.iter().min(), lags.iter().max()) {
         let avg = lags.iter().sum::<u64>() as f64 / lags.len() as f64;
         metrics.scalar(keys::VERSION_LAG_MIN, step, *min as f64)?;
         metrics.scalar(keys::VERSION_LAG_AVG, step, avg)?;
         metrics.scalar(keys::VERSION_LAG_MAX, step, *max as f64)?;
+        mean_lag = Some(avg);
     }
     let elapsed = updates_since.0.elapsed().as_secs_f64();
     if elapsed >= 5.0 {
@@ -538,5 +606,5 @@ fn record_round(
         metrics.flush()?;
         *updates_since = (Instant::now(), 0);
     }
-    Ok(())
+    Ok(mean_lag)
 }

@@ -1,22 +1,32 @@
-//! Terminal progress of a run: env steps (of the total when known), steps per second, the last
-//! evaluation success rate and the policy version lag.
+//! Progress of a run: env steps (of the total when known), steps per second, the last
+//! evaluation success rate and the mean policy version lag of the actors.
 //!
-//! Drawn on stderr, and hidden when stderr is not a terminal (CI, logs redirected to a file).
+//! On a terminal: one line on stderr, redrawn every second. Otherwise (CI, logs redirected to a
+//! file): a plain `progress` log line every [`PLAIN_INTERVAL`] instead.
 
-use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+use indicatif::{HumanCount, ProgressBar, ProgressState, ProgressStyle};
 
 /// Template of the bar when the total is known.
 const BAR_TEMPLATE: &str =
-    "{elapsed_precise} [{wide_bar}] {human_pos}/{human_len} steps ({per_sec}, eta {eta}) {msg}";
+    "{elapsed_precise} [{wide_bar}] {human_pos}/{human_len} steps ({rate}, eta {eta}) {msg}";
 /// Template of the spinner when the total is unknown.
-const SPINNER_TEMPLATE: &str = "{spinner} {elapsed_precise} {human_pos} steps ({per_sec}) {msg}";
+const SPINNER_TEMPLATE: &str = "{spinner} {elapsed_precise} {human_pos} steps ({rate}) {msg}";
+/// How often the plain progress line is logged when stderr is not a terminal.
+pub const PLAIN_INTERVAL: Duration = Duration::from_secs(30);
 
 /// A progress bar (or a spinner when the run has no step limit).
 #[derive(Debug)]
 pub struct Progress {
     bar: ProgressBar,
+    total: u64,
     eval_success_rate: Option<f64>,
     version_lag: Option<f64>,
+    /// `Some` when stderr is not a terminal: when the last plain line was logged.
+    plain: Option<Instant>,
+    started: Instant,
 }
 
 impl Progress {
@@ -27,20 +37,51 @@ impl Progress {
             0 => (ProgressBar::new_spinner(), SPINNER_TEMPLATE),
             total => (ProgressBar::new(total), BAR_TEMPLATE),
         };
-        let style = ProgressStyle::with_template(template).expect("valid progress template");
+        let style = ProgressStyle::with_template(template)
+            .expect("valid progress template")
+            .with_key(
+                "rate",
+                |state: &ProgressState, w: &mut dyn std::fmt::Write| {
+                    let _ = write!(w, "{}", rate_text(state.per_sec()));
+                },
+            );
         bar.set_style(style.progress_chars("=> "));
+        let terminal = std::io::stderr().is_terminal();
+        if terminal {
+            // Elapsed time and rate move between episodes too.
+            bar.enable_steady_tick(Duration::from_secs(1));
+        }
         let progress = Self {
             bar,
+            total: total_env_steps,
             eval_success_rate: None,
             version_lag: None,
+            plain: (!terminal).then(Instant::now),
+            started: Instant::now(),
         };
         progress.redraw_message();
         progress
     }
 
     /// Sets the env steps received so far (all actors together).
-    pub fn set_env_steps(&self, env_steps: u64) {
+    pub fn set_env_steps(&mut self, env_steps: u64) {
         self.bar.set_position(env_steps);
+        if let Some(last) = self.plain
+            && last.elapsed() >= PLAIN_INTERVAL
+        {
+            self.plain = Some(Instant::now());
+            let seconds = self.started.elapsed().as_secs_f64().max(1e-9);
+            let of_total = match self.total {
+                0 => String::new(),
+                total => format!("/{}", HumanCount(total)),
+            };
+            tracing::info!(
+                "progress: {}{of_total} steps, {}, {}",
+                HumanCount(env_steps),
+                rate_text(env_steps as f64 / seconds),
+                self.bar.message()
+            );
+        }
     }
 
     /// Sets the success rate of the last evaluation, in [0, 1].
@@ -49,7 +90,7 @@ impl Progress {
         self.redraw_message();
     }
 
-    /// Sets the policy version lag (mean over recent chunks, in versions).
+    /// Sets the policy version lag (mean over the actors, in versions).
     pub fn set_version_lag(&mut self, lag: f64) {
         self.version_lag = Some(lag);
         self.redraw_message();
@@ -66,6 +107,11 @@ impl Progress {
     }
 }
 
+/// A rate as the progress line shows it: whole steps per second.
+fn rate_text(per_second: f64) -> String {
+    format!("{} steps/s", HumanCount(per_second.round() as u64))
+}
+
 /// The `eval … | lag …` part of the line, with `-` for what is not known yet.
 fn status_message(eval_success_rate: Option<f64>, version_lag: Option<f64>) -> String {
     let eval = eval_success_rate.map_or_else(|| "-".to_owned(), |r| format!("{:.0}%", 100.0 * r));
@@ -78,9 +124,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn message_shows_what_is_known() {
+    fn message_and_rate_show_what_is_known_rounded() {
         assert_eq!(status_message(None, None), "eval - | lag -");
         assert_eq!(status_message(Some(0.4), Some(1.25)), "eval 40% | lag 1.2");
+        assert_eq!(rate_text(1111.0789), "1,111 steps/s");
+        assert_eq!(rate_text(0.4), "0 steps/s");
     }
 
     #[test]

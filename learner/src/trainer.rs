@@ -12,7 +12,7 @@ use csr_agent::rnd::Rnd;
 use csr_agent::td3::{ActionBounds, Batch as Td3Batch, Td3};
 use csr_config::{Config, IntrinsicReward};
 use csr_protocol::{Bundle, Shapes};
-use csr_tasks::{TaskName, TaskOptions};
+use csr_tasks::TaskName;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
@@ -49,6 +49,12 @@ impl RoundReport {
     /// Whether anything changed, so that a new bundle is due.
     pub fn changed_weights(&self) -> bool {
         self.low_updates + self.high_updates > 0 || self.representation_updated || self.rnd_updated
+    }
+
+    /// The first of the round's losses that is NaN or infinite: the networks it trained are
+    /// no longer usable.
+    pub fn non_finite_loss(&self) -> Option<(&'static str, f32)> {
+        self.losses.iter().copied().find(|(_, v)| !v.is_finite())
     }
 }
 
@@ -175,11 +181,7 @@ impl Trainer {
         let hindsight = match config.hierarchy.hindsight_goals {
             0 => None,
             copies => {
-                let options = TaskOptions {
-                    distractors: config.task.distractors,
-                    ..TaskOptions::default()
-                };
-                let spec = csr_tasks::spec(&config.task.name, &options)?;
+                let spec = csr_tasks::spec_of(&config.task)?;
                 Some(Hindsight {
                     copies,
                     success_radius: spec.success_radius as f32,
@@ -193,7 +195,8 @@ impl Trainer {
         })
         .map_err(|e| AgentError::Shape(e.to_string()))?;
         Ok(Self {
-            low: Td3::new(obs + sub, low_bounds, &config.td3, backend, seed),
+            low: Td3::new(obs + sub, low_bounds, &config.td3, backend, seed)
+                .with_discount(config.td3.low_discount),
             high: Td3::new(
                 obs + goal,
                 ActionBounds::symmetric(sub, range),
@@ -592,6 +595,23 @@ mod tests {
         }
     }
 
+    /// The default config with no warm-up and small networks, for the 4-d point of [`episode`].
+    fn small_run() -> (Config, Shapes) {
+        let mut config = Config::from_toml_str("version = 1", "test.toml").unwrap();
+        config.td3.warmup_steps = 0;
+        config.td3.batch_size = 16;
+        config.td3.hidden = 16;
+        config.hierarchy.subgoal_interval = H;
+        let shapes = Shapes {
+            task: "test".into(),
+            obs_dim: 4,
+            action_dim: 2,
+            goal_dim: 2,
+            subgoal_dim: 2,
+        };
+        (config, shapes)
+    }
+
     #[test]
     fn high_level_updates_carry_their_fractions_over() {
         let td3 = csr_config::Td3Config {
@@ -613,20 +633,29 @@ mod tests {
     }
 
     #[test]
+    fn a_round_on_extreme_data_reports_its_non_finite_loss() {
+        // What the learner's intake refuses (finite but extreme states) reaches a trainer that
+        // is handed it directly: its losses overflow, and the report says which.
+        let (config, shapes) = small_run();
+        let mut sane = Trainer::new(&config, shapes.clone()).unwrap();
+        let mut poisoned = Trainer::new(&config, shapes).unwrap();
+        for id in 0..3 {
+            sane.ingest(&episode(id)).unwrap();
+            let mut extreme = episode(id);
+            extreme.observations.iter_mut().for_each(|v| *v = 3e38);
+            poisoned.ingest(&extreme).unwrap();
+        }
+        assert_eq!(sane.train_round().unwrap().non_finite_loss(), None);
+        let report = poisoned.train_round().unwrap();
+        assert!(report.low_updates > 0);
+        let (term, value) = report.non_finite_loss().expect("a non-finite loss");
+        assert!(!value.is_finite(), "{term} = {value}");
+    }
+
+    #[test]
     fn the_off_policy_correction_relabels_high_level_batches_when_on() {
-        let mut config = Config::from_toml_str("version = 1", "test.toml").unwrap();
-        config.td3.warmup_steps = 0;
-        config.td3.batch_size = 16;
-        config.td3.hidden = 16;
+        let (mut config, shapes) = small_run();
         config.hierarchy.off_policy_correction = true;
-        config.hierarchy.subgoal_interval = H;
-        let shapes = Shapes {
-            task: "test".into(),
-            obs_dim: 4,
-            action_dim: 2,
-            goal_dim: 2,
-            subgoal_dim: 2,
-        };
         let mut trainer = Trainer::new(&config, shapes).unwrap();
         assert_eq!(
             trainer.high_replay.spec().extra_dim,

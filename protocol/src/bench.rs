@@ -265,8 +265,9 @@ pub fn sample_chunk(shapes: &Shapes, steps: usize) -> EpisodeChunk {
         goal: wave(shapes.goal_dim, 8.0),
         observations: wave((steps + 1) * shapes.obs_dim, 2.0),
         actions: wave(steps * shapes.action_dim, 1.0),
-        rewards: wave(steps, 1.0),
-        intrinsic_rewards: wave(steps, 0.1),
+        // Sparse 0/1 rewards and non-negative bonuses, as a task and RND produce them.
+        rewards: (0..steps).map(|t| f32::from(t % 50 == 49)).collect(),
+        intrinsic_rewards: wave(steps, 0.1).into_iter().map(f32::abs).collect(),
         subgoals: wave(steps * shapes.subgoal_dim, 5.0),
         high_level: (0..steps)
             .step_by(10)

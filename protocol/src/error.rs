@@ -77,6 +77,15 @@ pub enum ProtocolError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A per-actor message arrived on another actor's key (see
+    /// [`crate::WireMessage::keyed_actor`]).
+    #[error("message on key {key:?} names actor {actor:?}: an actor speaks on its own key only")]
+    WrongSender {
+        /// The key the message arrived on.
+        key: String,
+        /// The actor id in its body.
+        actor: String,
+    },
     /// A run id or actor id cannot be used in a key expression.
     #[error("invalid {what} {id:?}: {reason}")]
     BadId {
@@ -144,7 +153,7 @@ impl ProtocolError {
     }
 
     /// Why a received message was refused, or `None` for errors that are not about a message's
-    /// contents (transport failures, timeouts, bad local ids).
+    /// contents (transport failures, timeouts).
     pub fn reject_reason(&self) -> Option<RejectReason> {
         Some(match self {
             ProtocolError::BadMagic { .. } => RejectReason::BadMagic,
@@ -155,6 +164,9 @@ impl ProtocolError {
             ProtocolError::Malformed { .. } => RejectReason::Malformed,
             ProtocolError::ShapeMismatch { .. } => RejectReason::ShapeMismatch,
             ProtocolError::Invalid { .. } => RejectReason::Invalid,
+            ProtocolError::WrongSender { .. } => RejectReason::WrongSender,
+            // Received ids are part of the message (a local bad id never reaches a receiver).
+            ProtocolError::BadId { .. } => RejectReason::Invalid,
             _ => return None,
         })
     }
@@ -179,11 +191,20 @@ pub enum RejectReason {
     ShapeMismatch,
     /// [`ProtocolError::Invalid`].
     Invalid,
+    /// [`ProtocolError::WrongSender`].
+    WrongSender,
+    /// A chunk from an actor the learner has not admitted (no hello, or it left).
+    Unannounced,
+    /// A chunk that repeats or precedes one already received from its actor instance.
+    Duplicate,
+    /// A chunk with a value no task can produce (beyond the observation bound, a reward
+    /// outside the task's range, a subgoal beyond the bound).
+    Implausible,
 }
 
 impl RejectReason {
     /// All reasons, in counter order.
-    pub const ALL: [RejectReason; 8] = [
+    pub const ALL: [RejectReason; 12] = [
         RejectReason::BadMagic,
         RejectReason::WrongVersion,
         RejectReason::WrongKind,
@@ -192,6 +213,10 @@ impl RejectReason {
         RejectReason::Malformed,
         RejectReason::ShapeMismatch,
         RejectReason::Invalid,
+        RejectReason::WrongSender,
+        RejectReason::Unannounced,
+        RejectReason::Duplicate,
+        RejectReason::Implausible,
     ];
 }
 
@@ -212,6 +237,12 @@ impl Rejections {
             }
             None => false,
         }
+    }
+
+    /// Counts a message that the receiver itself refused for `reason` after decoding (the
+    /// learner's intake rules).
+    pub fn add(&self, reason: RejectReason) {
+        self.counts[reason as usize].fetch_add(1, Ordering::Relaxed);
     }
 
     /// How many messages were refused for `reason`.

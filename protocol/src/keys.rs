@@ -15,8 +15,10 @@
 
 use crate::error::ProtocolError;
 
-/// Checks that `id` can be one chunk of a key expression: non-empty, at most 128 bytes, no
-/// `/`, `*`, `$`, `?`, `#`, whitespace or control characters.
+/// Checks that `id` can be one chunk of a key expression, a metric key, a log field and a file
+/// name: non-empty, at most 128 bytes, only ASCII letters, digits, `-`, `_` and `.` (an
+/// allow-list, so no key-expression wildcard, CSV separator, quote or control character can
+/// ever reach those).
 pub fn validate_id(what: &'static str, id: &str) -> Result<(), ProtocolError> {
     let refuse = |reason: String| ProtocolError::BadId {
         what,
@@ -31,7 +33,7 @@ pub fn validate_id(what: &'static str, id: &str) -> Result<(), ProtocolError> {
     }
     if let Some(c) = id
         .chars()
-        .find(|c| matches!(c, '/' | '*' | '$' | '?' | '#') || c.is_whitespace() || c.is_control())
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
     {
         return Err(refuse(format!("character {c:?} is not allowed")));
     }
@@ -156,7 +158,9 @@ mod tests {
 
     #[test]
     fn rejects_bad_ids_naming_them() {
-        for bad in ["", "a/b", "a*", "$x", "q?", "h#", "a b", "tab\t"] {
+        for bad in [
+            "", "a/b", "a*", "$x", "q?", "h#", "a b", "tab\t", "a,b", "q\"", "é", "a\nb",
+        ] {
             let err = Keys::new(bad).unwrap_err();
             assert!(
                 matches!(err, ProtocolError::BadId { what: "run id", .. }),
@@ -167,6 +171,11 @@ mod tests {
         let err = keys.episodes("a/1").unwrap_err();
         assert!(err.to_string().contains("actor id \"a/1\""), "{err}");
         assert!(keys.stats(&"x".repeat(129)).is_err());
+        let err = keys.stats("a,b").unwrap_err();
+        assert!(err.to_string().contains("','"), "{err}");
+        for good in ["actor-0", "host_1.lab", "A9"] {
+            keys.episodes(good).unwrap();
+        }
     }
 
     #[test]

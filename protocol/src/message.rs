@@ -40,6 +40,13 @@ pub trait WireMessage: Serialize + for<'de> Deserialize<'de> {
     /// Checks the decoded message against the receiver's shapes and the type's invariants.
     /// Receivers call it (through [`crate::Codec::decode_valid`]) on everything they accept.
     fn validate(&self, shapes: &Shapes) -> Result<(), ProtocolError>;
+
+    /// The actor id a per-actor message names, which must be the last chunk of the key it
+    /// arrives on (`episodes/<id>`, `stats/<id>`, `credit/<id>`, `eval/result/<id>`), so that
+    /// one peer cannot speak for another on its own key; `None` for run-wide messages.
+    fn keyed_actor(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// The task and model shapes both sides must agree on; carried by every [`Hello`] and
@@ -222,6 +229,10 @@ impl EpisodeChunk {
 impl WireMessage for EpisodeChunk {
     const KIND: MessageKind = MessageKind::EpisodeChunk;
 
+    fn keyed_actor(&self) -> Option<&str> {
+        Some(&self.actor_id)
+    }
+
     fn validate(&self, shapes: &Shapes) -> Result<(), ProtocolError> {
         type K = EpisodeChunk;
         crate::keys::validate_id("actor id", &self.actor_id)?;
@@ -402,6 +413,10 @@ pub struct ActorStats {
 impl WireMessage for ActorStats {
     const KIND: MessageKind = MessageKind::ActorStats;
 
+    fn keyed_actor(&self) -> Option<&str> {
+        Some(&self.actor_id)
+    }
+
     fn validate(&self, _shapes: &Shapes) -> Result<(), ProtocolError> {
         crate::keys::validate_id("actor id", &self.actor_id)
     }
@@ -426,6 +441,10 @@ pub struct Credit {
 
 impl WireMessage for Credit {
     const KIND: MessageKind = MessageKind::Credit;
+
+    fn keyed_actor(&self) -> Option<&str> {
+        Some(&self.actor_id)
+    }
 
     fn validate(&self, _shapes: &Shapes) -> Result<(), ProtocolError> {
         crate::keys::validate_id("actor id", &self.actor_id)
@@ -475,6 +494,10 @@ pub struct EvalResult {
 
 impl WireMessage for EvalResult {
     const KIND: MessageKind = MessageKind::EvalResult;
+
+    fn keyed_actor(&self) -> Option<&str> {
+        Some(&self.actor_id)
+    }
 
     fn validate(&self, _shapes: &Shapes) -> Result<(), ProtocolError> {
         crate::keys::validate_id("actor id", &self.actor_id)?;

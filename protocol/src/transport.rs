@@ -42,10 +42,20 @@ struct Intake {
 }
 
 impl Intake {
-    /// Decodes and validates `bytes` received on `key`; a refusal is counted and logged.
+    /// Decodes and validates `bytes` received on `key` (a per-actor message must name the
+    /// actor of its key); a refusal is counted and logged.
     fn accept<M: WireMessage>(&self, key: &str, bytes: &[u8]) -> Result<M, ProtocolError> {
         self.codec
             .decode_valid(bytes, &self.shapes)
+            .and_then(|message: M| match message.keyed_actor() {
+                Some(actor) if key.rsplit('/').next() != Some(actor) => {
+                    Err(ProtocolError::WrongSender {
+                        key: key.to_owned(),
+                        actor: actor.to_owned(),
+                    })
+                }
+                _ => Ok(message),
+            })
             .inspect_err(|err| {
                 self.rejections.record(err);
                 tracing::warn!(key, %err, "refused a message");

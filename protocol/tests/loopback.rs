@@ -62,11 +62,11 @@ async fn chunks_arrive_in_order_and_bad_ones_are_counted() {
         .await
         .unwrap();
     let publisher = actor
-        .publisher::<EpisodeChunk>(actor.keys().episodes("a0").unwrap())
+        .publisher::<EpisodeChunk>(actor.keys().episodes("actor-0").unwrap())
         .await
         .unwrap();
     publisher.wait_matched(WAIT).await.unwrap();
-    let key = actor.keys().episodes("a0").unwrap();
+    let key = actor.keys().episodes("actor-0").unwrap();
     const N: u64 = 300;
     let mut chunk = sample_chunk(actor.shapes(), 50);
     for i in 0..N {
@@ -83,6 +83,10 @@ async fn chunks_arrive_in_order_and_bad_ones_are_counted() {
             bad.actions.pop();
             let bytes = actor.codec().encode(&bad).unwrap();
             actor.session().put(&key, bytes).await.unwrap();
+            // A valid chunk that names another actor than its key: a spoof, refused.
+            let mut spoof = chunk.clone();
+            spoof.actor_id = "actor-1".into();
+            publisher.put(&spoof).await.unwrap();
         }
     }
     for i in 0..N {
@@ -97,7 +101,8 @@ async fn chunks_arrive_in_order_and_bad_ones_are_counted() {
     let rejections = learner.rejections();
     assert_eq!(rejections.count(RejectReason::BadMagic), 1);
     assert_eq!(rejections.count(RejectReason::Invalid), 1);
-    assert_eq!(rejections.total(), 2);
+    assert_eq!(rejections.count(RejectReason::WrongSender), 1);
+    assert_eq!(rejections.total(), 3);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

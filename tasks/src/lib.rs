@@ -68,6 +68,25 @@ pub fn spec(name: &str, opts: &TaskOptions) -> Result<TaskSpec, TaskError> {
     Ok(suite::blueprint(name.parse()?, opts).spec)
 }
 
+/// The options a run's `[task]` section sets.
+pub fn options(task: &csr_config::TaskConfig) -> TaskOptions {
+    TaskOptions {
+        distractors: task.distractors,
+        ..TaskOptions::default()
+    }
+}
+
+/// The facts of the task a run's `[task]` section describes: the one place a run turns its
+/// config into a task ([`from_config`] builds it).
+pub fn spec_of(task: &csr_config::TaskConfig) -> Result<TaskSpec, TaskError> {
+    spec(&task.name, &options(task))
+}
+
+/// Builds the task a run's `[task]` section describes.
+pub fn from_config(task: &csr_config::TaskConfig) -> Result<Task, TaskError> {
+    make(&task.name, options(task))
+}
+
 /// Builds the task called `name` (see [`TaskName::ALL`]); an unknown name is an error that
 /// lists the known ones.
 pub fn make(name: &str, opts: TaskOptions) -> Result<Task, TaskError> {

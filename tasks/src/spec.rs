@@ -162,6 +162,12 @@ pub struct TaskSpec {
     pub frame_skip: usize,
     /// How many of the `obs_dim` entries (the last ones) are distractors.
     pub distractors: usize,
+    /// No observation entry of this task reaches this magnitude (positions within the arena,
+    /// joint velocities of a sane simulation, distractors of std 2); the learner refuses
+    /// steps beyond it as physically impossible.
+    pub observation_bound: f64,
+    /// The reward of one step lies in this closed range (every task pays 1 on success, else 0).
+    pub reward_range: (f64, f64),
 }
 
 impl TaskSpec {

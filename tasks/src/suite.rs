@@ -71,6 +71,11 @@ const BLOCK_SHRINK: f64 = 0.05;
 /// Mass of the AntPush block (the ant weighs about 0.9).
 const BLOCK_MASS: f64 = 0.2;
 
+/// The [`TaskSpec::observation_bound`] of every task: 25x the largest maze (40 units), far
+/// above any joint velocity a stable simulation reaches, and 500 standard deviations of a
+/// distractor.
+const OBSERVATION_BOUND: f64 = 1e3;
+
 /// The movable block of AntPush: a body with two slide joints, floating 0.05 above the floor
 /// (it has no z freedom, so the floor would only add friction it cannot feel). The joints'
 /// `ref` is the block's start, so their `qpos` is the block's world x and y.
@@ -121,6 +126,8 @@ pub(crate) fn blueprint(name: TaskName, opts: &TaskOptions) -> Blueprint {
         timestep: dt,
         frame_skip: skip,
         distractors: k,
+        observation_bound: OBSERVATION_BOUND,
+        reward_range: (0.0, 1.0),
     };
     let to_f32 = |g: &[f64]| g.iter().map(|&v| v as f32).collect::<Vec<f32>>();
     match name {

@@ -490,3 +490,25 @@ fn a_missing_mujoco_library_names_the_setup_step() {
     let real = env!("MUJOCO_DYNAMIC_LINK_DIR");
     assert!(find_mujoco_library(Some(std::path::Path::new(real))).is_ok());
 }
+
+#[test]
+fn random_rollouts_stay_far_inside_the_observation_bound() {
+    // The learner refuses observations beyond `observation_bound` as impossible; real ones
+    // (random flailing, which throws the ant about most) stay twenty times inside it.
+    for name in TaskName::ALL {
+        let opts = TaskOptions {
+            distractors: 2,
+            ..TaskOptions::default()
+        };
+        let mut t = Task::new(name, opts).unwrap();
+        let bound = t.spec().observation_bound as f32;
+        let (lo, hi) = t.spec().reward_range;
+        let actions = random_actions(t.spec().action_dim, 300, 3);
+        let largest = rollout(&mut t, 7, &actions)
+            .iter()
+            .flatten()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(largest < bound / 20.0, "{name}: |s| reached {largest}");
+        assert_eq!((lo, hi), (0.0, 1.0), "{name}: sparse 0/1 rewards");
+    }
+}

@@ -11,6 +11,8 @@ pub const EPISODIC_RETURN: &str = "charts/episodic_return";
 pub const EPISODIC_LENGTH: &str = "charts/episodic_length";
 /// `charts/success_rate`.
 pub const SUCCESS_RATE: &str = "charts/success_rate";
+/// `charts/episode_success`.
+pub const EPISODE_SUCCESS: &str = "charts/episode_success";
 /// `charts/intrinsic_reward`.
 pub const INTRINSIC_REWARD: &str = "charts/intrinsic_reward";
 /// `eval/success_rate`.

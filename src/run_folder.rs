@@ -1,0 +1,232 @@
+//! Run folders: one run per folder, and a record of what produced it before the first step.
+//!
+//! A run folder holds, from the start of the run on: `config.toml` (the resolved config),
+//! `run.toml` ([`RunRecord`]: command lines, csr version and git commit, seed, host, start
+//! time, `--set` overrides) and `learner.log` (the learner's log, plain text); then
+//! `metrics.csv`, the TensorBoard event file and `checkpoint/`. A folder that already holds
+//! any of these is refused unless `--overwrite` is given, which removes exactly those entries
+//! and nothing else in the folder.
+
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use csr_config::Config;
+use serde::Serialize;
+
+use crate::CliError;
+
+/// The record of a run's origin, `run.toml`.
+pub const RUN_FILE: &str = "run.toml";
+/// The run's resolved config.
+pub const CONFIG_FILE: &str = "config.toml";
+/// The learner's log, plain text.
+pub const LOG_FILE: &str = "learner.log";
+/// The environment variable through which `csr train` hands its own command line to the
+/// learner it starts (a JSON array of strings), so that `run.toml` names what the user typed.
+pub const LAUNCHER_ENV: &str = "CSR_LAUNCHER_COMMAND";
+
+/// Names in a run folder that belong to a run (besides `events.out.tfevents.*`).
+const RUN_ENTRIES: [&str; 6] = [
+    RUN_FILE,
+    CONFIG_FILE,
+    LOG_FILE,
+    "metrics.csv",
+    "checkpoint",
+    "checkpoint.partial",
+];
+/// Prefix of the TensorBoard event files.
+const EVENTS_PREFIX: &str = "events.out.tfevents.";
+
+/// `--run-dir` and `--overwrite`, shared by `csr train` and `csr learner`.
+#[derive(Debug, Args)]
+pub struct RunDirArg {
+    /// Run folder (config, run record, log, metrics, checkpoint); default
+    /// `runs/<task>__s<seed>__<UTC time>`. One run per folder.
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Delete the run that `--run-dir` already holds and start a new one there.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+impl RunDirArg {
+    /// The run folder of a run of `config` (the flag, or [`default_path`] now).
+    pub fn path(&self, config: &Config) -> PathBuf {
+        self.run_dir
+            .clone()
+            .unwrap_or_else(|| default_path(config, SystemTime::now()))
+    }
+}
+
+/// The default run folder of a run: `runs/<task>__s<seed>__<UTC yyyymmdd-hhmmss>`.
+pub fn default_path(config: &Config, now: SystemTime) -> PathBuf {
+    let stamp: String = humantime::format_rfc3339_seconds(now)
+        .to_string()
+        .chars()
+        .filter(char::is_ascii_digit)
+        .collect();
+    PathBuf::from(format!(
+        "runs/{}__s{}__{}-{}",
+        config.task.name,
+        config.learner.seed,
+        &stamp[..8],
+        &stamp[8..14]
+    ))
+}
+
+/// The entries of `dir` that belong to a run, sorted; empty if `dir` does not exist.
+fn run_entries(dir: &Path) -> Vec<String> {
+    let Ok(read) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut found: Vec<String> = read
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|name| RUN_ENTRIES.contains(&name.as_str()) || name.starts_with(EVENTS_PREFIX))
+        .collect();
+    found.sort();
+    found
+}
+
+/// Makes `dir` ready for a new run: refuses a folder that holds a run (a usage error naming
+/// what it holds) unless `overwrite`, which removes those entries.
+pub fn claim(dir: &Path, overwrite: bool) -> Result<(), CliError> {
+    let found = run_entries(dir);
+    if !found.is_empty() {
+        if !overwrite {
+            return Err(CliError::Usage(anyhow!(
+                "--run-dir {} already holds a run ({}); choose another folder, or pass \
+                 --overwrite to delete that run",
+                dir.display(),
+                found.join(", ")
+            )));
+        }
+        for name in &found {
+            let path = dir.join(name);
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.with_context(|| format!("removing {} (--overwrite)", path.display()))?;
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(|e| {
+        CliError::Usage(anyhow!(
+            "--run-dir {}: cannot create it: {e}",
+            dir.display()
+        ))
+    })
+}
+
+/// What produced a run: `run.toml`.
+#[derive(Debug, Serialize)]
+pub struct RunRecord {
+    /// The command the user ran (`csr train ...` when the learner was started by it).
+    pub command: Vec<String>,
+    /// The learner's own command line.
+    pub learner_command: Vec<String>,
+    /// The `--set` overrides, as given.
+    pub overrides: Vec<String>,
+    /// `csr --version`.
+    pub csr_version: String,
+    /// The git commit the binary was built from, when the build could tell.
+    pub git_commit: Option<String>,
+    /// `learner.seed` as resolved.
+    pub seed: u64,
+    /// This machine's host name.
+    pub hostname: String,
+    /// When the learner started, UTC, RFC 3339.
+    pub start_time: String,
+}
+
+impl RunRecord {
+    /// The record of the learner this process is, with `config` resolved.
+    pub fn of_this_process(config: &Config, overrides: &[String]) -> Self {
+        let learner_command: Vec<String> = std::env::args().collect();
+        let command = std::env::var(LAUNCHER_ENV)
+            .ok()
+            .and_then(|json| serde_json::from_str(&json).ok())
+            .unwrap_or_else(|| learner_command.clone());
+        Self {
+            command,
+            learner_command,
+            overrides: overrides.to_vec(),
+            csr_version: env!("CARGO_PKG_VERSION").to_owned(),
+            git_commit: option_env!("CSR_GIT_COMMIT").map(str::to_owned),
+            seed: config.learner.seed,
+            hostname: hostname(),
+            start_time: humantime::format_rfc3339_seconds(SystemTime::now()).to_string(),
+        }
+    }
+}
+
+/// Writes `config.toml` and `run.toml` into a claimed run folder.
+pub fn write_start(dir: &Path, config: &Config, record: &RunRecord) -> anyhow::Result<()> {
+    let write = |name: &str, text: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write(CONFIG_FILE, config.to_toml_string())?;
+    write(
+        RUN_FILE,
+        toml::to_string(record).context("serialising run.toml")?,
+    )
+}
+
+/// The host name, or `"unknown"`.
+fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname(2) writes at most `buf.len()` bytes into `buf`.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if rc != 0 {
+        return "unknown".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_paths_carry_task_seed_and_time() {
+        let mut config = Config::from_toml_str("version = 1", "t.toml").unwrap();
+        config.learner.seed = 3;
+        // 2026-12-14 22:30:05 UTC.
+        let at = SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(1_797_287_405);
+        assert_eq!(
+            default_path(&config, at),
+            PathBuf::from(format!("runs/{}__s3__20261214-223005", config.task.name))
+        );
+    }
+
+    #[test]
+    fn a_folder_with_a_run_is_refused_and_overwrite_removes_only_the_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run");
+        claim(&run, false).unwrap();
+        assert!(run.is_dir());
+        claim(&run, false).unwrap();
+        std::fs::write(run.join("metrics.csv"), "x").unwrap();
+        std::fs::write(run.join("events.out.tfevents.1.host"), "x").unwrap();
+        std::fs::create_dir(run.join("checkpoint")).unwrap();
+        std::fs::write(run.join("notes.txt"), "mine").unwrap();
+        let Err(CliError::Usage(err)) = claim(&run, false) else {
+            panic!("a folder with a run must be refused");
+        };
+        let message = err.to_string();
+        assert!(
+            message.contains("checkpoint, events.out.tfevents.1.host, metrics.csv"),
+            "{message}"
+        );
+        claim(&run, true).unwrap();
+        let left: Vec<String> = std::fs::read_dir(&run)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(left, ["notes.txt"]);
+    }
+}
