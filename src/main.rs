@@ -12,6 +12,7 @@ mod log_file;
 mod plot;
 mod run_folder;
 mod shutdown;
+mod sweep;
 mod tasks;
 mod train;
 
@@ -37,6 +38,8 @@ struct Cli {
 enum Command {
     /// Train CSR: a learner and N actor processes on this machine, over loopback.
     Train(train::TrainArgs),
+    /// Train one config over several seeds: a `csr train` per seed, a few at a time.
+    Sweep(sweep::SweepArgs),
     /// Run the learner of a run (actors connect to it).
     Learner(learner::LearnerArgs),
     /// Run one actor, connected to a learner.
@@ -89,6 +92,7 @@ fn main() -> ExitCode {
     csr_agent::device::flush_denormals(true);
     let result = match cli.command {
         Command::Train(args) => train::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Learner(args) => learner::run_learner(args),
         Command::Actor(args) => actor::run_actor(args),
         Command::Eval(args) => eval::run(args),

@@ -555,7 +555,14 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         .unwrap()
         .parse()
         .unwrap();
-    for key in ["command", "learner_command", "csr_version", "seed", "hostname", "start_time"] {
+    for key in [
+        "command",
+        "learner_command",
+        "csr_version",
+        "seed",
+        "hostname",
+        "start_time",
+    ] {
         assert!(record.contains_key(key), "run.toml lacks {key}: {record}");
     }
     assert_eq!(record["command"][0].as_str(), Some(CSR));
@@ -573,7 +580,11 @@ fn a_run_folder_that_holds_a_run_is_refused_unless_overwrite() {
     let config = small_config(&dir);
     let run_dir = dir.join("run");
     std::fs::create_dir_all(&run_dir).unwrap();
-    std::fs::write(run_dir.join("metrics.csv"), "env_step,wall_seconds,key,value\n").unwrap();
+    std::fs::write(
+        run_dir.join("metrics.csv"),
+        "env_step,wall_seconds,key,value\n",
+    )
+    .unwrap();
     std::fs::write(run_dir.join("notes.txt"), "kept").unwrap();
     for command in ["train", "learner"] {
         let out = Command::new(CSR)
@@ -613,4 +624,64 @@ fn a_run_folder_that_holds_a_run_is_refused_unless_overwrite() {
         std::fs::read_to_string(run_dir.join("notes.txt")).unwrap(),
         "kept"
     );
+}
+
+#[test]
+fn a_sweep_trains_each_seed_into_its_own_run_folder() {
+    let dir = scratch("sweep");
+    let config = small_config(&dir);
+    let sweep_dir = dir.join("sweep");
+    let sweep = |extra: &[&str]| {
+        Command::new(CSR)
+            .args(["sweep", "--config", config.to_str().unwrap()])
+            .args(["--seeds", "2", "--first-seed", "4", "--parallel", "2"])
+            .args(["--steps", "700", "--actors", "1"])
+            .args(["--sweep-dir", sweep_dir.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = sweep(&["--set", "td3.batch_size=64"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    for seed in [4, 5] {
+        assert!(
+            stderr.contains(&format!("seed {seed}: finished")),
+            "{stderr}"
+        );
+        let run = sweep_dir.join(format!("s{seed}"));
+        let record: toml::Table = std::fs::read_to_string(run.join("run.toml"))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(record["seed"].as_integer(), Some(seed), "{record}");
+        let resolved = csr_config::Config::load(run.join("config.toml")).unwrap();
+        assert_eq!(
+            resolved.td3.batch_size, 64,
+            "the override reached seed {seed}"
+        );
+        assert!(values(&metrics(&run), "replay/low_size").last() >= Some(&700.0));
+    }
+    let record = std::fs::read_to_string(sweep_dir.join("sweep.toml")).unwrap();
+    assert!(record.contains("seeds = [4, 5]"), "{record}");
+
+    // The sweep folder plots as one group of two seeds.
+    let png = dir.join("curves.png");
+    let plot = Command::new(CSR)
+        .args(["plot", "curves", sweep_dir.to_str().unwrap(), "-o"])
+        .arg(&png)
+        .args(["--metric", "replay/low_size"])
+        .output()
+        .unwrap();
+    assert!(
+        plot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    assert!(png.is_file());
+
+    // A sweep folder is used once.
+    let again = sweep(&[]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("is not empty"));
 }
