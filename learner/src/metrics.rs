@@ -12,44 +12,9 @@
 //!
 //! # Keys
 //!
-//! The [`keys`] module has them as constants. E is the env step count, U the low-level update
-//! count, Δ a difference over the last logging interval.
+//! The [`keys`] module has them as constants.
 //!
-//! | key | meaning | equation |
-//! | --- | --- | --- |
-//! | `charts/SPS` | env steps received per second, all actors | E / wall seconds |
-//! | `charts/episodic_return` | external return of a finished training episode | Σ_t r_t |
-//! | `charts/episodic_length` | steps of a finished training episode | T |
-//! | `charts/success_rate` | share of the last [`SUCCESS_WINDOW`] training episodes (fewer at the start) that reached the goal | successes / episodes |
-//! | `charts/episode_success` | whether a finished training episode reached the goal | 0 or 1 |
-//! | `charts/intrinsic_reward` | RND bonus summed over a training episode, as the actor computed it | Σ_t min{r_max, ‖ψ_pre(φ_c(s)) − ψ_tar(φ_c(s))‖²} (eq. 11) |
-//! | `eval/success_rate` | share of evaluation episodes (deterministic policy) that reached the goal; the paper's curve | successes / eval_episodes |
-//! | `eval/episodic_return` | mean external return of the evaluation episodes | mean Σ_t r_t |
-//! | `losses/low_critic_loss` | low-level TD3 twin-critic loss | E[(Q_1(s,a) − y)² + (Q_2(s,a) − y)²], y = r + γ(1 − d) min_j Q'_j(s', π'(s') + ε) |
-//! | `losses/low_actor_loss` | low-level TD3 actor loss | −E[Q_1(s, π(s))] |
-//! | `losses/low_q_values` | mean low-level Q_1 on the batch | E[Q_1(s, a)] |
-//! | `losses/high_critic_loss`, `losses/high_actor_loss`, `losses/high_q_values` | the same at the high level | as above, r = r_h |
-//! | `losses/repr_loss` | representation loss | L_cau + α L_nce + β L_stb (eq. 10) |
-//! | `losses/dyn_loss`, `losses/rec_loss` | the terms of the causal loss L_cau = L_dyn + c L_rec (eq. 6) | eq. 5; eq. 4 |
-//! | `losses/nce_loss`, `losses/stb_loss` | InfoNCE and stability regularisers | eq. 7; eq. 9 |
-//! | `losses/rnd_loss` | RND predictor loss | E‖ψ_pre(φ_c(s)) − ψ_tar(φ_c(s))‖² (eq. 12) |
-//! | `losses/high_recomputed_intrinsic` | mean r_int added per high-level transition at sample time (`intrinsic_reward = "recomputed"`) | w Σ_{i=1..k} r_int(s_{t+i}) |
-//! | `losses/high_relabelled_fraction` | share of high-level rows the off-policy correction changed | |
-//! | `diagnostics/subgoal_reach_rate` | share of the round's segments that ended within 1 of their target in the subgoal space | ‖z_s + sg_s − z_e‖ ≤ 1 |
-//! | `diagnostics/subgoal_offset`, `diagnostics/subgoal_distance_left` | mean ‖sg_s‖ asked and mean distance left at the segment's end | ‖sg_s‖; ‖z_s + sg_s − z_e‖ |
-//! | `diagnostics/subgoal_on_bound` | share of high-level actions with a coordinate on the subgoal bound | max_i \|sg_i\| = range |
-//! | `diagnostics/high_external_reward`, `diagnostics/high_intrinsic_reward` | the high-level reward per segment split into its parts, as collected | Σ r_t; Σ r_int,t |
-//! | `diagnostics/phi_to_xy_r2`, `diagnostics/xy_to_phi_r2` | R² of the best affine map from φ_c(s) to the robot's xy and back, over 4,096 stored states (maze tasks) | 1 − SS_res / SS_tot |
-//! | `actor/<id>/steps_per_second` | env steps per second of one actor | ΔE_id / Δt |
-//! | `learner/updates_per_second` | low-level gradient updates per second | ΔU / Δt |
-//! | `learner/policy_version` | version of the latest broadcast weights | |
-//! | `learner/version_lag_min`, `_avg`, `_max` | staleness of the received steps | current version − chunk's policy version, over the interval's chunks |
-//! | `learner/updates_owed` | updates behind the target ratio | floor(r (E − W)) − U (see [`rate_limiter`](crate::rate_limiter)) |
-//! | `learner/throttling` | 1 while actors must wait for updates, else 0 | |
-//! | `replay/low_size`, `replay/high_size` | transitions held by each replay buffer | |
-//! | `transport/rejected_messages` | messages refused so far (bad version, shape or decoding) | cumulative count |
-//! | `transport/dropped_steps` | steps of partial episodes dropped (an actor died or restarted mid-episode) | cumulative count |
-//! | `actor/<id>/env_steps`, `actor/<id>/policy_version`, `actor/<id>/throttled_seconds` | one actor's stats, per episode | |
+//! The README's *Metrics* section has the table of every key: its meaning, unit and equation.
 
 pub mod keys;
 
