@@ -685,3 +685,57 @@ fn a_sweep_trains_each_seed_into_its_own_run_folder() {
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("is not empty"));
 }
+
+#[test]
+fn an_actor_paused_past_the_lease_gets_credit_again() {
+    let dir = scratch("pause");
+    let config = small_config(&dir);
+    let run_dir = dir.join("run");
+    let endpoint = csr_protocol::free_loopback_endpoint().unwrap();
+    let run_id = format!("pause{}", std::process::id());
+    let log = dir.join("learner.log");
+    let mut learner = spawn_learner(&config, &endpoint, &run_id, &run_dir, &[], &log);
+    let actor_log = dir.join("actor.log");
+    let mut actor = spawn(
+        &[
+            "actor",
+            "--connect",
+            &endpoint,
+            "--run-id",
+            &run_id,
+            "--id",
+            "sleeper",
+        ],
+        &actor_log,
+    );
+    let steps = || {
+        values(&metrics(&run_dir), "actor/sleeper/env_steps")
+            .last()
+            .copied()
+            .unwrap_or(0.0)
+    };
+    wait_for(
+        "the actor's first episodes",
+        Duration::from_secs(120),
+        || steps() >= 1000.0,
+    );
+    // SIGSTOP for longer than zenoh's 10 s lease: the learner sees the actor leave.
+    // SAFETY: kill(2) on the pid of a child we have not yet reaped.
+    unsafe { libc::kill(actor.id() as libc::pid_t, libc::SIGSTOP) };
+    wait_for(
+        "the learner to see the actor leave",
+        Duration::from_secs(30),
+        || log_text(&log).contains("actor left"),
+    );
+    let before = steps();
+    // SAFETY: as above.
+    unsafe { libc::kill(actor.id() as libc::pid_t, libc::SIGCONT) };
+    wait_for("the actor to train again", Duration::from_secs(120), || {
+        steps() >= before + 1000.0
+    });
+    assert!(log_text(&log).contains("actor back"), "{}", log_text(&log));
+    for child in [&mut actor, &mut learner] {
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+}

@@ -125,6 +125,9 @@ struct Learner<'a> {
     limits: Limits,
     recent_successes: RollingMean,
     actors: HashMap<String, KnownActor>,
+    /// Actors whose liveliness token went away, kept in case the same instance comes back
+    /// (a pause or a network cut longer than the lease).
+    departed: HashMap<String, KnownActor>,
     pending_eval: Option<PendingEval>,
     next_eval: u64,
     eval_ids: u64,
@@ -219,6 +222,7 @@ impl<'a> Learner<'a> {
             limits,
             recent_successes: RollingMean::new(SUCCESS_WINDOW),
             actors: HashMap::new(),
+            departed: HashMap::new(),
             pending_eval: None,
             next_eval: config.learner.eval_every_steps,
             eval_ids: 0,
@@ -237,6 +241,8 @@ impl<'a> Learner<'a> {
     /// known id is a restart: its old partial episode is dropped.
     fn admit_actors(&mut self) {
         while let Some(hello) = self.channels.bundles.try_hello() {
+            // A hello is a new start: whatever a departed instance of this id had is gone.
+            self.departed.remove(&hello.actor_id);
             let known = self
                 .actors
                 .entry(hello.actor_id.clone())
@@ -260,11 +266,22 @@ impl<'a> Learner<'a> {
                 .ok()
         }) {
             match change? {
-                Presence::Joined(id) => tracing::info!(actor = %id, "actor alive"),
+                Presence::Joined(id) => match self.departed.remove(&id) {
+                    // Back after a pause longer than zenoh's lease: the same instance, so
+                    // its credit and chunk order go on where they were.
+                    Some(actor) => {
+                        tracing::info!(actor = %id, "actor back");
+                        self.actors.insert(id, actor);
+                        self.credits_due = true;
+                    }
+                    None => tracing::info!(actor = %id, "actor alive"),
+                },
                 Presence::Left(id) => {
                     tracing::warn!(actor = %id, "actor left");
                     self.dropped_steps += self.assembler.forget(&id) as u64;
-                    self.actors.remove(&id);
+                    if let Some(actor) = self.actors.remove(&id) {
+                        self.departed.insert(id.clone(), actor);
+                    }
                     self.channels.credits.remove(&id);
                     if let Some(eval) = self.pending_eval.as_mut() {
                         eval.waiting.remove(&id);
