@@ -82,6 +82,43 @@ fn spawn_learner(
     spawn(&args, log)
 }
 
+/// What a test with a learner of its own needs: a scratch folder with the small config, a
+/// run folder, a free loopback endpoint, a run id and the learner's log file.
+struct LearnerSetup {
+    dir: PathBuf,
+    config: PathBuf,
+    run_dir: PathBuf,
+    endpoint: String,
+    run_id: String,
+    log: PathBuf,
+}
+
+impl LearnerSetup {
+    fn new(name: &str) -> Self {
+        let dir = scratch(name);
+        Self {
+            config: small_config(&dir),
+            run_dir: dir.join("run"),
+            endpoint: csr_protocol::free_loopback_endpoint().unwrap(),
+            run_id: format!("{name}{}", std::process::id()),
+            log: dir.join("learner.log"),
+            dir,
+        }
+    }
+
+    /// `csr learner` of this setup, with `extra` flags.
+    fn spawn_learner(&self, extra: &[&str]) -> Child {
+        spawn_learner(
+            &self.config,
+            &self.endpoint,
+            &self.run_id,
+            &self.run_dir,
+            extra,
+            &self.log,
+        )
+    }
+}
+
 /// Rows `(env_step, key, value)` of a run's metrics.csv.
 fn metrics(run_dir: &Path) -> Vec<(u64, String, f64)> {
     let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else {
@@ -142,20 +179,16 @@ const EPISODE_STEPS: u64 = 500;
 
 #[test]
 fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor() {
-    let dir = scratch("distributed");
-    let config = small_config(&dir);
-    let run_dir = dir.join("run");
-    let endpoint = csr_protocol::free_loopback_endpoint().unwrap();
-    let run_id = format!("it{}", std::process::id());
-    let learner_log = dir.join("learner.log");
-    let mut learner = spawn_learner(
-        &config,
-        &endpoint,
-        &run_id,
-        &run_dir,
-        &["--steps", &TOTAL_STEPS.to_string()],
-        &learner_log,
-    );
+    let setup = LearnerSetup::new("distributed");
+    let LearnerSetup {
+        dir,
+        run_dir,
+        endpoint,
+        run_id,
+        log: learner_log,
+        ..
+    } = &setup;
+    let mut learner = setup.spawn_learner(&["--steps", &TOTAL_STEPS.to_string()]);
     let actor = |id: &str| {
         spawn(
             &[
@@ -437,19 +470,20 @@ fn intake_counters(run_dir: &Path) -> (f64, f64) {
 fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     use csr_protocol::bench::sample_chunk;
     use csr_protocol::{
-        ActorStats, Codec, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION,
-        free_loopback_endpoint, open, peer_config,
+        ActorStats, Codec, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION, open, peer_config,
     };
 
-    let dir = scratch("intake");
-    let config_path = small_config(&dir);
-    let config = csr_config::Config::load(&config_path).unwrap();
+    let setup = LearnerSetup::new("intake");
+    let LearnerSetup {
+        run_dir,
+        endpoint,
+        run_id,
+        log,
+        ..
+    } = &setup;
+    let config = csr_config::Config::load(&setup.config).unwrap();
     let shapes = csr_learner::run_shapes(&config).unwrap();
-    let run_dir = dir.join("run");
-    let endpoint = free_loopback_endpoint().unwrap();
-    let run_id = format!("intake{}", std::process::id());
-    let log = dir.join("learner.log");
-    let mut learner = spawn_learner(&config_path, &endpoint, &run_id, &run_dir, &[], &log);
+    let mut learner = setup.spawn_learner(&[]);
     const STEPS: usize = 50;
     let episode = |actor: &str, id: u64| EpisodeChunk {
         actor_id: actor.into(),
@@ -688,13 +722,16 @@ fn a_sweep_trains_each_seed_into_its_own_run_folder() {
 
 #[test]
 fn an_actor_paused_past_the_lease_gets_credit_again() {
-    let dir = scratch("pause");
-    let config = small_config(&dir);
-    let run_dir = dir.join("run");
-    let endpoint = csr_protocol::free_loopback_endpoint().unwrap();
-    let run_id = format!("pause{}", std::process::id());
-    let log = dir.join("learner.log");
-    let mut learner = spawn_learner(&config, &endpoint, &run_id, &run_dir, &[], &log);
+    let setup = LearnerSetup::new("pause");
+    let LearnerSetup {
+        dir,
+        run_dir,
+        endpoint,
+        run_id,
+        log,
+        ..
+    } = &setup;
+    let mut learner = setup.spawn_learner(&[]);
     let actor_log = dir.join("actor.log");
     let mut actor = spawn(
         &[
