@@ -194,9 +194,9 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
             &[
                 "actor",
                 "--connect",
-                &endpoint,
+                endpoint,
                 "--run-id",
-                &run_id,
+                run_id,
                 "--id",
                 id,
             ],
@@ -216,7 +216,7 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         "both actors' episodes and new policy versions",
         Duration::from_secs(300),
         || {
-            let rows = metrics(&run_dir);
+            let rows = metrics(run_dir);
             ["actor-a", "actor-b"].iter().all(|id| {
                 let v = versions(&rows, id);
                 v.len() >= 2 && v.last() > v.first()
@@ -231,7 +231,7 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     );
     second.kill().unwrap();
     second.wait().unwrap();
-    let steps_at_kill = values(&metrics(&run_dir), "actor/actor-a/env_steps")
+    let steps_at_kill = values(&metrics(run_dir), "actor/actor-a/env_steps")
         .last()
         .copied()
         .unwrap_or(0.0);
@@ -239,7 +239,7 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         "the surviving actor to go on",
         Duration::from_secs(300),
         || {
-            values(&metrics(&run_dir), "actor/actor-a/env_steps")
+            values(&metrics(run_dir), "actor/actor-a/env_steps")
                 .last()
                 .copied()
                 .unwrap_or(0.0)
@@ -253,11 +253,11 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
 
     // The run ends at its step limit: an evaluation was recorded, a checkpoint written, and the
     // surviving actor stops when the learner says so.
-    let status = exit_within(&mut learner, Duration::from_secs(600), &learner_log);
+    let status = exit_within(&mut learner, Duration::from_secs(600), learner_log);
     assert!(
         status.success(),
         "learner failed:\n{}",
-        log_text(&learner_log)
+        log_text(learner_log)
     );
     let status = exit_within(
         &mut first,
@@ -271,7 +271,7 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     );
     // The run stops at its step limit: credit never exceeds what the run has left, so the
     // actors overshoot it by at most the episode each had started.
-    let summary = log_text(&learner_log);
+    let summary = log_text(learner_log);
     let received: u64 = summary
         .lines()
         .find_map(|line| line.strip_prefix("learner: "))
@@ -282,13 +282,13 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
         (TOTAL_STEPS..=TOTAL_STEPS + 2 * EPISODE_STEPS).contains(&received),
         "--steps {TOTAL_STEPS} with two actors of {EPISODE_STEPS}-step episodes stopped at {received}"
     );
-    let rows = metrics(&run_dir);
+    let rows = metrics(run_dir);
     let eval = values(&rows, "eval/success_rate");
     assert!(!eval.is_empty(), "no evaluation result recorded");
     assert!(eval.iter().all(|r| (0.0..=1.0).contains(r)));
     assert!(run_dir.join("metrics.csv").is_file());
     assert!(
-        std::fs::read_dir(&run_dir).unwrap().any(|e| e
+        std::fs::read_dir(run_dir).unwrap().any(|e| e
             .unwrap()
             .file_name()
             .to_string_lossy()
@@ -492,10 +492,10 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     };
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let session = open(peer_config(&[], std::slice::from_ref(&endpoint)).unwrap())
+        let session = open(peer_config(&[], std::slice::from_ref(endpoint)).unwrap())
             .await
             .unwrap();
-        let keys = Keys::new(&run_id).unwrap();
+        let keys = Keys::new(run_id).unwrap();
         let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
         let hello = Hello {
             protocol_version: PROTOCOL_VERSION,
@@ -515,7 +515,7 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         mine.wait_matched(Duration::from_secs(10)).await.unwrap();
         mine.put(&episode("tester", 0)).await.unwrap();
         wait_for("the first episode", Duration::from_secs(30), || {
-            intake_counters(&run_dir) == (0.0, STEPS as f64)
+            intake_counters(run_dir) == (0.0, STEPS as f64)
         });
 
         // 1. The same episode again.
@@ -562,17 +562,17 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     wait_for(
         "the refusals to be counted",
         Duration::from_secs(30),
-        || intake_counters(&run_dir).1 == (2 * STEPS) as f64,
+        || intake_counters(run_dir).1 == (2 * STEPS) as f64,
     );
-    let (rejected, low_size) = intake_counters(&run_dir);
+    let (rejected, low_size) = intake_counters(run_dir);
     assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
-    assert_eq!(rejected, 6.0, "log:\n{}", log_text(&log));
+    assert_eq!(rejected, 6.0, "log:\n{}", log_text(log));
     assert!(
         learner.try_wait().unwrap().is_none(),
         "the learner died; log:\n{}",
-        log_text(&log)
+        log_text(log)
     );
-    let text = log_text(&log);
+    let text = log_text(log);
     for expected in [
         "Duplicate",
         "Implausible",
@@ -737,16 +737,16 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
         &[
             "actor",
             "--connect",
-            &endpoint,
+            endpoint,
             "--run-id",
-            &run_id,
+            run_id,
             "--id",
             "sleeper",
         ],
         &actor_log,
     );
     let steps = || {
-        values(&metrics(&run_dir), "actor/sleeper/env_steps")
+        values(&metrics(run_dir), "actor/sleeper/env_steps")
             .last()
             .copied()
             .unwrap_or(0.0)
@@ -762,7 +762,7 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
     wait_for(
         "the learner to see the actor leave",
         Duration::from_secs(30),
-        || log_text(&log).contains("actor left"),
+        || log_text(log).contains("actor left"),
     );
     let before = steps();
     // SAFETY: as above.
@@ -770,7 +770,7 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
     wait_for("the actor to train again", Duration::from_secs(120), || {
         steps() >= before + 1000.0
     });
-    assert!(log_text(&log).contains("actor back"), "{}", log_text(&log));
+    assert!(log_text(log).contains("actor back"), "{}", log_text(log));
     for child in [&mut actor, &mut learner] {
         child.kill().unwrap();
         child.wait().unwrap();
