@@ -97,7 +97,13 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         .build()?;
     let codec = Codec::default();
     let (session, keys) = runtime.block_on(options.address.open())?;
-    tracing::info!(run = %options.address.run_id, actor = %options.actor_id, "joining");
+    tracing::info!(
+        run = %options.address.run_id,
+        actor = %options.actor_id,
+        connect = ?options.address.connect,
+        timeout = ?options.join_timeout,
+        "looking for the learner"
+    );
     let info: RunInfo = runtime.block_on(csr_protocol::fetch_run_info(
         &session,
         &keys,

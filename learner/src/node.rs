@@ -481,9 +481,17 @@ impl<'a> Learner<'a> {
     fn evaluate(&mut self) -> Result<(), LearnerError> {
         let learner = &self.config.learner;
         let step = self.trainer.env_steps();
-        if self.pending_eval.is_none() && step >= self.next_eval && !self.actors.is_empty() {
+        // Only actors that have sent training data are asked (and awaited): a hello alone
+        // does not make an evaluator.
+        let evaluators: HashSet<String> = self
+            .actors
+            .iter()
+            .filter(|(_, a)| a.received_steps > 0)
+            .map(|(id, _)| id.clone())
+            .collect();
+        if self.pending_eval.is_none() && step >= self.next_eval && !evaluators.is_empty() {
             self.eval_ids += 1;
-            let per_actor = learner.eval_episodes.div_ceil(self.actors.len()) as u32;
+            let per_actor = learner.eval_episodes.div_ceil(evaluators.len()) as u32;
             let request = EvalRequest {
                 id: self.eval_ids,
                 policy_version: self.trainer.version(),
@@ -495,7 +503,7 @@ impl<'a> Learner<'a> {
             self.pending_eval = Some(PendingEval {
                 id: self.eval_ids,
                 env_step: step,
-                waiting: self.actors.keys().cloned().collect(),
+                waiting: evaluators,
                 successes: 0,
                 episodes: 0,
                 returns: Vec::new(),
@@ -507,8 +515,10 @@ impl<'a> Learner<'a> {
         }
         while let Some(result) = self.channels.eval_results.try_recv()? {
             let pending = self.pending_eval.as_mut();
-            if let Some(eval) = pending.filter(|e| e.id == result.request_id) {
-                eval.waiting.remove(&result.actor_id);
+            // One answer per asked actor; anything else is not counted.
+            if let Some(eval) = pending.filter(|e| e.id == result.request_id)
+                && eval.waiting.remove(&result.actor_id)
+            {
                 eval.successes += result.successes;
                 eval.episodes += result.episodes;
                 eval.returns.extend(result.returns);
