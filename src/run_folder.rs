@@ -28,13 +28,14 @@ pub const LOG_FILE: &str = "learner.log";
 pub const LAUNCHER_ENV: &str = "CSR_LAUNCHER_COMMAND";
 
 /// Names in a run folder that belong to a run (besides `events.out.tfevents.*`).
-const RUN_ENTRIES: [&str; 6] = [
+const RUN_ENTRIES: [&str; 7] = [
     RUN_FILE,
     CONFIG_FILE,
     LOG_FILE,
     "metrics.csv",
     "checkpoint",
     "checkpoint.partial",
+    "checkpoint.previous",
 ];
 /// Prefix of the TensorBoard event files.
 const EVENTS_PREFIX: &str = "events.out.tfevents.";

@@ -546,7 +546,7 @@ pub mod checkpoint_files {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use csr_protocol::HighLevelDecision;
     use rand::Rng;
@@ -596,7 +596,7 @@ mod tests {
     }
 
     /// The default config with no warm-up and small networks, for the 4-d point of [`episode`].
-    fn small_run() -> (Config, Shapes) {
+    pub(crate) fn small_run() -> (Config, Shapes) {
         let mut config = Config::from_toml_str("version = 1", "test.toml").unwrap();
         config.td3.warmup_steps = 0;
         config.td3.batch_size = 16;
