@@ -12,7 +12,7 @@ use crate::CliError;
 #[derive(Debug, Args)]
 pub struct ActorArgs {
     /// Zenoh endpoint of the learner, e.g. `tcp/127.0.0.1:7447`.
-    #[arg(long, required = true)]
+    #[arg(long, required = true, value_parser = csr_protocol::parse_endpoint)]
     connect: Vec<String>,
     /// Run id to join.
     #[arg(long, default_value = "main")]

@@ -15,10 +15,10 @@ pub struct LearnerArgs {
     #[command(flatten)]
     config: ConfigArg,
     /// Zenoh endpoint to listen on (actors connect to it).
-    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    #[arg(long, default_value = "tcp/0.0.0.0:7447", value_parser = csr_protocol::parse_endpoint)]
     listen: Vec<String>,
     /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
-    #[arg(long)]
+    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
     connect: Vec<String>,
     /// Run id: the `csr/<run-id>/...` key space actors join.
     #[arg(long, default_value = "main")]
@@ -44,10 +44,15 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
     }
     let run_dir = args.run.path(&config);
     run_folder::claim(&run_dir, args.run.overwrite)?;
+    // A folder that cannot be written is the flag's fault: a usage error naming it.
+    let unwritable = |err: anyhow::Error| {
+        CliError::Usage(err.context(format!("--run-dir {} is not writable", run_dir.display())))
+    };
     crate::log_file::open(&run_dir.join(run_folder::LOG_FILE))
-        .with_context(|| format!("opening the log file in {}", run_dir.display()))?;
+        .context("opening learner.log")
+        .map_err(unwritable)?;
     let record = RunRecord::of_this_process(&config, &args.config.overrides);
-    run_folder::write_start(&run_dir, &config, &record)?;
+    run_folder::write_start(&run_dir, &config, &record).map_err(unwritable)?;
     tracing::info!(run_dir = %run_dir.display(), "run folder ready");
     let stop = crate::shutdown::stop_flag()?;
     let options = LearnerOptions {

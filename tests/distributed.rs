@@ -776,3 +776,36 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
         child.wait().unwrap();
     }
 }
+
+#[test]
+fn a_bad_endpoint_or_an_unwritable_run_folder_exits_with_code_2_naming_the_flag() {
+    let dir = scratch("bad-endpoint");
+    let config = small_config(&dir);
+    let cases: [(&[&str], &str); 3] = [
+        (&["learner", "--listen", "udp/0.0.0.0:7447"], "--listen"),
+        (&["learner", "--connect", "tcp/nohost"], "--connect"),
+        (&["actor", "--connect", "7447"], "--connect"),
+    ];
+    for (args, flag) in cases {
+        let out = Command::new(CSR)
+            .args(args)
+            .args(["--run-id", "x"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(flag), "{args:?}: {stderr}");
+    }
+    // A run folder under a file cannot be created.
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let out = Command::new(CSR)
+        .args(["learner", "--config", config.to_str().unwrap()])
+        .arg("--run-dir")
+        .arg(file.join("run"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--run-dir"), "{stderr}");
+}

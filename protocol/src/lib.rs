@@ -61,7 +61,7 @@ pub use message::{
     Hello, HighLevelDecision, MessageKind, Shapes, WireMessage,
 };
 pub use run_info::{RunInfo, fetch_run_info};
-pub use session::{RunAddress, free_loopback_endpoint, open, peer_config};
+pub use session::{RunAddress, free_loopback_endpoint, open, parse_endpoint, peer_config};
 pub use transport::{
     AliveWatcher, BundleReceiver, BundleServer, Node, Presence, Publisher, Subscriber,
 };

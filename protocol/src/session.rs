@@ -44,6 +44,30 @@ pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, Prot
     Ok(config)
 }
 
+/// Checks a `--listen` or `--connect` value: a Zenoh endpoint `tcp/<host>:<port>` (TCP is the
+/// only link this build has). For `clap`'s `value_parser`, so a bad value is a usage error
+/// naming the flag.
+pub fn parse_endpoint(text: &str) -> Result<String, String> {
+    let endpoint: zenoh::config::EndPoint = text
+        .parse()
+        .map_err(|e| format!("not a Zenoh endpoint (tcp/<host>:<port>): {e}"))?;
+    let protocol = endpoint.protocol();
+    if protocol.as_str() != "tcp" {
+        return Err(format!(
+            "protocol {:?} is not built in; use tcp/<host>:<port>",
+            protocol.as_str()
+        ));
+    }
+    let address = endpoint.address();
+    match address.as_str().rsplit_once(':') {
+        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(text.into()),
+        _ => Err(format!(
+            "address {:?} is not <host>:<port>",
+            address.as_str()
+        )),
+    }
+}
+
 /// Opens a zenoh session with `config`.
 pub async fn open(config: Config) -> Result<zenoh::Session, ProtocolError> {
     zenoh::open(config)
@@ -61,4 +85,25 @@ pub fn free_loopback_endpoint() -> std::io::Result<String> {
 fn json_list(items: &[String]) -> String {
     let quoted: Vec<String> = items.iter().map(|s| format!("{s:?}")).collect();
     format!("[{}]", quoted.join(","))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_are_tcp_host_and_port() {
+        for good in ["tcp/0.0.0.0:7447", "tcp/learner:7447", "tcp/[::1]:7447"] {
+            assert_eq!(parse_endpoint(good).as_deref(), Ok(good));
+        }
+        for (bad, why) in [
+            ("7447", "not a Zenoh endpoint"),
+            ("udp/1.2.3.4:7447", "protocol \"udp\""),
+            ("tcp/1.2.3.4", "is not <host>:<port>"),
+            ("tcp/host:99999", "is not <host>:<port>"),
+        ] {
+            let err = parse_endpoint(bad).unwrap_err();
+            assert!(err.contains(why), "{bad}: {err}");
+        }
+    }
 }
