@@ -60,6 +60,8 @@ struct Counters {
     allowed_env_steps: u64,
     throttled: Duration,
     started: Instant,
+    /// Bundles that did not load or probed non-finite.
+    refused_bundles: u64,
 }
 
 impl Counters {
@@ -81,7 +83,7 @@ impl Counters {
             policy_version: policies.version(),
             version_lag: bundles.version() - policies.version(),
             throttled_seconds: self.throttled.as_secs_f64(),
-            rejected_messages: node.rejections().total(),
+            rejected_messages: node.rejections().total() + self.refused_bundles,
         }
     }
 }
@@ -152,6 +154,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         allowed_env_steps: 0,
         throttled: Duration::ZERO,
         started: Instant::now(),
+        refused_bundles: 0,
     };
     let stopping = |channels: &Channels| {
         stop.load(Ordering::Relaxed)
@@ -172,7 +175,21 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         let mut last_stats = Instant::now();
         loop {
             if let Some(bundle) = channels.bundles.try_newer()? {
-                policies = Policies::from_bundle(&config, &bundle)?;
+                // A bundle that does not load or probes non-finite is refused: the actor goes
+                // on with the networks it has.
+                match Policies::from_bundle(&config, &bundle) {
+                    Ok(newer) => policies = newer,
+                    Err(err) => {
+                        counters.refused_bundles += 1;
+                        tracing::warn!(
+                            actor = %id,
+                            version = bundle.version,
+                            %err,
+                            "refused a bundle; keeping version {}",
+                            policies.version()
+                        );
+                    }
+                }
             }
             while let Some(request) = channels.eval_requests.try_recv()? {
                 let result = evaluate(

@@ -61,7 +61,7 @@ impl Policies {
         rnd.load_predictor(&bundle.rnd_predictor)?;
         rnd.load_target(&bundle.rnd_target)?;
         let counts = counts_from_wire(&bundle.counts, bundle.shapes.subgoal_dim);
-        Ok(Self {
+        let mut policies = Self {
             version: bundle.version,
             low: PolicyNet::from_bytes(low_spec, &bundle.low_actor, backend)?,
             high: PolicyNet::from_bytes(high_spec, &bundle.high_actor, backend)?,
@@ -75,7 +75,33 @@ impl Policies {
             rnd,
             counts: VisitCounts::restore(&counts),
             input: Vec::new(),
-        })
+        };
+        policies.probe(&bundle.shapes)?;
+        Ok(policies)
+    }
+
+    /// Refuses networks that give a NaN or infinite output on a probe input (zero state, goal
+    /// and subgoal): acting on them would send NaN actions into the simulator.
+    fn probe(&mut self, shapes: &Shapes) -> Result<(), AgentError> {
+        let obs = vec![0.0; shapes.obs_dim];
+        let finite = |values: &[f32], network| {
+            if values.iter().all(|v| v.is_finite()) {
+                Ok(())
+            } else {
+                Err(AgentError::NonFinite { network })
+            }
+        };
+        let z = subgoal_space::encode(SubgoalSpace::Learned, &self.encoder, &obs)?;
+        finite(&z, "the causal encoder")?;
+        finite(
+            &self.low_action(&obs, &vec![0.0; shapes.subgoal_dim]),
+            "the low-level actor",
+        )?;
+        finite(
+            &self.high_action(&obs, &vec![0.0; shapes.goal_dim]),
+            "the high-level actor",
+        )?;
+        finite(&[self.intrinsic_reward(&z)], "RND")
     }
 
     /// The bundle version these networks came from (0: the untrained initial weights).

@@ -197,3 +197,37 @@ fn version_zero_acts_at_random_for_the_warm_up() {
     let (c, _, _) = run(&config, &bundle, Mode::Train, 1);
     assert_eq!(a[0].actions, c[0].actions, "and only on the seed");
 }
+
+#[test]
+fn a_bundle_whose_networks_give_non_finite_outputs_is_refused() {
+    use csr_agent::td3::Batch;
+    let config = config();
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let sane = bundle(&config, &task, 1);
+    assert!(Policies::from_bundle(&config, &sane).is_ok());
+    // A low-level actor trained on 3e38 states and rewards diverges: its weights go NaN.
+    let (low, _) = policy_specs(&config, &sane.shapes);
+    let action_dim = low.bounds.dim();
+    let mut td3 = Td3::new(low.obs_dim, low.bounds, &config.td3, Backend::default(), 1);
+    let n = 8;
+    let obs = vec![3e38f32; n * low.obs_dim];
+    let (action, reward, done) = (vec![0.0; n * action_dim], vec![3e38; n], vec![0.0; n]);
+    for _ in 0..4 {
+        td3.update(&Batch {
+            obs: &obs,
+            action: &action,
+            reward: &reward,
+            next_obs: &obs,
+            done: &done,
+        })
+        .unwrap();
+    }
+    let poisoned = Bundle {
+        low_actor: td3.actor_bytes().unwrap(),
+        ..sane
+    };
+    match Policies::from_bundle(&config, &poisoned) {
+        Ok(_) => panic!("a bundle with a diverged low-level actor must be refused"),
+        Err(err) => assert!(err.to_string().contains("low-level actor"), "{err}"),
+    }
+}

@@ -14,6 +14,12 @@ pub enum AgentError {
     /// Weight bytes that could not be decoded.
     #[error("corrupt weight bytes: {0}")]
     CorruptWeights(String),
+    /// Weights that load but give NaN or infinite outputs (a diverged or forged network).
+    #[error("{network} gives a non-finite output on a probe input")]
+    NonFinite {
+        /// Which network.
+        network: &'static str,
+    },
     /// A batch or an observation whose sizes do not fit the network.
     #[error("shape mismatch: {0}")]
     Shape(String),
