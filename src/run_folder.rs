@@ -63,18 +63,22 @@ impl RunDirArg {
 
 /// The default run folder of a run: `runs/<task>__s<seed>__<UTC yyyymmdd-hhmmss>`.
 pub fn default_path(config: &Config, now: SystemTime) -> PathBuf {
-    let stamp: String = humantime::format_rfc3339_seconds(now)
+    PathBuf::from(format!(
+        "runs/{}__s{}__{}",
+        config.task.name,
+        config.learner.seed,
+        utc_stamp(now)
+    ))
+}
+
+/// `now` as `yyyymmdd-hhmmss`, UTC: the time part of default run and sweep folder names.
+pub fn utc_stamp(now: SystemTime) -> String {
+    let digits: String = humantime::format_rfc3339_seconds(now)
         .to_string()
         .chars()
         .filter(char::is_ascii_digit)
         .collect();
-    PathBuf::from(format!(
-        "runs/{}__s{}__{}-{}",
-        config.task.name,
-        config.learner.seed,
-        &stamp[..8],
-        &stamp[8..14]
-    ))
+    format!("{}-{}", &digits[..8], &digits[8..14])
 }
 
 /// The entries of `dir` that belong to a run, sorted; empty if `dir` does not exist.

@@ -85,13 +85,7 @@ pub fn run(args: SweepArgs) -> Result<(), CliError> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u64);
     let parallel = args.parallel.unwrap_or(cores).min(args.seeds);
     let dir = args.sweep_dir.clone().unwrap_or_else(|| {
-        let run = crate::run_folder::default_path(&config, SystemTime::now());
-        let stamp = run
-            .to_string_lossy()
-            .rsplit("__")
-            .next()
-            .unwrap_or("")
-            .to_owned();
+        let stamp = crate::run_folder::utc_stamp(SystemTime::now());
         PathBuf::from(format!("sweeps/{}__{stamp}", config.task.name))
     });
     claim_sweep_dir(&dir)?;

@@ -47,15 +47,40 @@ fn small_config(dir: &Path) -> PathBuf {
     path
 }
 
-fn spawn(args: &[&str], log: &Path) -> Child {
+/// A child process that is killed and reaped when dropped, so a failing test leaves no
+/// learner or actor behind.
+struct Reaped(Child);
+
+impl std::ops::Deref for Reaped {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Reaped {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(args: &[&str], log: &Path) -> Reaped {
     let file = std::fs::File::create(log).unwrap();
-    Command::new(CSR)
+    let child = Command::new(CSR)
         .args(args)
         .env("RUST_LOG", "info")
         .stdout(file.try_clone().unwrap())
         .stderr(file)
         .spawn()
-        .unwrap()
+        .unwrap();
+    Reaped(child)
 }
 
 /// `csr learner` on `endpoint` for run `run_id` into `run_dir`, with `extra` flags.
@@ -66,7 +91,7 @@ fn spawn_learner(
     run_dir: &Path,
     extra: &[&str],
     log: &Path,
-) -> Child {
+) -> Reaped {
     let mut args = vec![
         "learner",
         "--config",
@@ -107,7 +132,7 @@ impl LearnerSetup {
     }
 
     /// `csr learner` of this setup, with `extra` flags.
-    fn spawn_learner(&self, extra: &[&str]) -> Child {
+    fn spawn_learner(&self, extra: &[&str]) -> Reaped {
         spawn_learner(
             &self.config,
             &self.endpoint,
@@ -604,8 +629,6 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     let run_log = log_text(&run_dir.join("learner.log"));
     assert!(run_log.contains("refused an episode chunk"), "{run_log}");
     assert!(!run_log.contains('\u{1b}'), "colour codes in the log file");
-    learner.kill().unwrap();
-    learner.wait().unwrap();
 }
 
 #[test]
@@ -731,9 +754,9 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
         log,
         ..
     } = &setup;
-    let mut learner = setup.spawn_learner(&[]);
+    let _learner = setup.spawn_learner(&[]);
     let actor_log = dir.join("actor.log");
-    let mut actor = spawn(
+    let actor = spawn(
         &[
             "actor",
             "--connect",
@@ -771,10 +794,6 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
         steps() >= before + 1000.0
     });
     assert!(log_text(log).contains("actor back"), "{}", log_text(log));
-    for child in [&mut actor, &mut learner] {
-        child.kill().unwrap();
-        child.wait().unwrap();
-    }
 }
 
 #[test]

@@ -482,14 +482,18 @@ impl<'a> Learner<'a> {
         let learner = &self.config.learner;
         let step = self.trainer.env_steps();
         // Only actors that have sent training data are asked (and awaited): a hello alone
-        // does not make an evaluator.
-        let evaluators: HashSet<String> = self
-            .actors
-            .iter()
-            .filter(|(_, a)| a.received_steps > 0)
-            .map(|(id, _)| id.clone())
-            .collect();
-        if self.pending_eval.is_none() && step >= self.next_eval && !evaluators.is_empty() {
+        // does not make an evaluator. The set is built only when an evaluation is due.
+        let due = self.pending_eval.is_none() && step >= self.next_eval;
+        let evaluators: HashSet<String> = match due {
+            true => self
+                .actors
+                .iter()
+                .filter(|(_, a)| a.received_steps > 0)
+                .map(|(id, _)| id.clone())
+                .collect(),
+            false => HashSet::new(),
+        };
+        if !evaluators.is_empty() {
             self.eval_ids += 1;
             let per_actor = learner.eval_episodes.div_ceil(evaluators.len()) as u32;
             let request = EvalRequest {
