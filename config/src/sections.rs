@@ -46,6 +46,13 @@ pub struct HierarchyConfig {
     /// reward 1 and a terminal flag when the segment came within the task's success radius of
     /// that goal. Maze tasks only.
     pub hindsight_goals: usize,
+    /// A constant subtracted from the reward of every high-level transition, real and
+    /// hindsight copies alike (not in the paper; 0 is off). With 1 the high level's reward is
+    /// HER's `-1 per decision, 0 on success` form; with success terminal this is the same
+    /// ranking of policies as the paper's 0/1 reward (Q' = (Q - 1) / (1 - gamma)), but a
+    /// critic initialised near 0 starts optimistic about every unvisited subgoal instead of
+    /// pessimistic.
+    pub segment_cost: f32,
 }
 
 impl Default for HierarchyConfig {
@@ -56,6 +63,7 @@ impl Default for HierarchyConfig {
             off_policy_correction: false,
             correction_candidates: 10,
             hindsight_goals: 0,
+            segment_cost: 0.0,
         }
     }
 }

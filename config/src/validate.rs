@@ -73,6 +73,8 @@ impl Config {
             ));
         }
 
+        non_negative("hierarchy.segment_cost", h.segment_cost.into())?;
+
         let t = &self.td3;
         positive("td3.actor_lr", t.actor_lr)?;
         positive("td3.critic_lr", t.critic_lr)?;

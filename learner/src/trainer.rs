@@ -288,6 +288,7 @@ impl Trainer {
             segment: self.segment.as_ref(),
             intrinsic_weight,
             hindsight: self.hindsight,
+            segment_cost: self.config.hierarchy.segment_cost,
         };
         push_high_level(episode, &rule, &mut self.rng, &mut self.high_replay);
         let z = self.representation.encode_subgoals(&episode.observations)?;

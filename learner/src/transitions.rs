@@ -11,9 +11,9 @@
 //!   `R = sum of the segment's external rewards + w * sum of its intrinsic rewards` (section
 //!   III-A; eq. 11 adds `r_int` to the external reward; `w` is
 //!   `exploration.intrinsic_reward_scale`, or 0 when r_int is recomputed at sample time,
-//!   [`crate::intrinsic`]), and `done` marks the segment that reached the goal. With the
-//!   off-policy correction or the recomputed r_int on, `extra` holds the segment's low-level
-//!   states and actions ([`Segment`]).
+//!   [`crate::intrinsic`]) less `hierarchy.segment_cost` (0 in the paper), and `done` marks
+//!   the segment that reached the goal. With the off-policy correction or the recomputed
+//!   r_int on, `extra` holds the segment's low-level states and actions ([`Segment`]).
 
 use crate::assembly::Episode;
 use crate::segment::Segment;
@@ -50,6 +50,8 @@ pub struct HighLevelRule<'a> {
     pub intrinsic_weight: f32,
     /// Extra copies with hindsight goals, if on.
     pub hindsight: Option<Hindsight>,
+    /// Subtracted from every pushed transition's reward (`hierarchy.segment_cost`).
+    pub segment_cost: f32,
 }
 
 /// Hindsight goals for the high level (HER's "future" strategy; `hierarchy.hindsight_goals`):
@@ -108,7 +110,7 @@ pub fn push_high_level(
             high.push(&Transition {
                 obs: &state_goal(start, goal),
                 action: &decision.action,
-                reward: external + intrinsic,
+                reward: external + intrinsic - rule.segment_cost,
                 next_obs: &state_goal(end, goal),
                 done,
                 extra: &extra,
@@ -146,6 +148,7 @@ mod tests {
             segment,
             intrinsic_weight,
             hindsight: None,
+            segment_cost: 0.0,
         }
     }
 
@@ -269,47 +272,56 @@ mod tests {
         episode.goal = vec![9.0, 9.0];
         episode.high_level.truncate(2);
         episode.terminated = false;
-        let mut high = ReplayBuffer::new(ReplaySpec {
-            obs_dim: 4,
-            action_dim: 2,
-            extra_dim: 0,
-            capacity: 100,
-        });
-        let rule = HighLevelRule {
-            obs_dim: 2,
-            segment: None,
-            intrinsic_weight: 1.0,
-            hindsight: Some(Hindsight {
-                copies: 20,
-                success_radius: 0.5,
-            }),
-        };
-        assert_eq!(push_high_level(&episode, &rule, &mut rng(), &mut high), 42);
-        let mut goals_of_first = std::collections::BTreeSet::new();
-        for i in 0..high.len() {
-            let t = high.get(i).unwrap();
-            let goal = (t.obs[2], t.obs[3]);
-            assert_eq!(goal, (t.next_obs[2], t.next_obs[3]));
-            if goal == (9.0, 9.0) {
-                assert_eq!((t.reward, t.done), (0.0, false), "the real goal was missed");
-                continue;
+        // The segment cost comes off real and hindsight copies alike.
+        for cost in [0.0, 1.0] {
+            let mut high = ReplayBuffer::new(ReplaySpec {
+                obs_dim: 4,
+                action_dim: 2,
+                extra_dim: 0,
+                capacity: 100,
+            });
+            let rule = HighLevelRule {
+                obs_dim: 2,
+                segment: None,
+                intrinsic_weight: 1.0,
+                hindsight: Some(Hindsight {
+                    copies: 20,
+                    success_radius: 0.5,
+                }),
+                segment_cost: cost,
+            };
+            assert_eq!(push_high_level(&episode, &rule, &mut rng(), &mut high), 42);
+            let mut goals_of_first = std::collections::BTreeSet::new();
+            for i in 0..high.len() {
+                let t = high.get(i).unwrap();
+                let goal = (t.obs[2], t.obs[3]);
+                assert_eq!(goal, (t.next_obs[2], t.next_obs[3]));
+                if goal == (9.0, 9.0) {
+                    assert_eq!(
+                        (t.reward, t.done),
+                        (-cost, false),
+                        "the real goal was missed"
+                    );
+                    continue;
+                }
+                // Goals are segment ends: (2, 0) or (4, 0), never before the segment.
+                let first = t.obs[0] == 0.0;
+                if first {
+                    goals_of_first.insert(goal.0 as i32);
+                } else {
+                    assert_eq!(goal, (4.0, 0.0), "segment 1 only sees its own end");
+                }
+                // Reached when the goal is this segment's end: (2, 0) for segment 0, (4, 0) for 1.
+                let own_end = if first { 2.0 } else { 4.0 };
+                let reached = goal.0 == own_end;
+                let reward = f32::from(u8::from(reached)) - cost;
+                assert_eq!((t.reward, t.done), (reward, reached));
             }
-            // Goals are segment ends: (2, 0) or (4, 0), never before the segment.
-            let first = t.obs[0] == 0.0;
-            if first {
-                goals_of_first.insert(goal.0 as i32);
-            } else {
-                assert_eq!(goal, (4.0, 0.0), "segment 1 only sees its own end");
-            }
-            // Reached when the goal is this segment's end: (2, 0) for segment 0, (4, 0) for 1.
-            let own_end = if first { 2.0 } else { 4.0 };
-            let reached = goal.0 == own_end;
-            assert_eq!((t.reward, t.done), (f32::from(u8::from(reached)), reached));
+            assert_eq!(
+                goals_of_first.into_iter().collect::<Vec<_>>(),
+                [2, 4],
+                "segment 0 draws from both ends"
+            );
         }
-        assert_eq!(
-            goals_of_first.into_iter().collect::<Vec<_>>(),
-            [2, 4],
-            "segment 0 draws from both ends"
-        );
     }
 }
