@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::Args;
-use csr_learner::{LearnerOptions, run};
+use csr_learner::{LearnerError, LearnerOptions, run};
 use csr_protocol::RunAddress;
 
 use crate::CliError;
@@ -35,15 +35,27 @@ pub struct LearnerArgs {
 
 /// Runs `csr learner`.
 pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
-    let mut config = load_config(&args.config)?;
-    if let Some(steps) = args.steps {
-        config.learner.total_env_steps = steps;
-    }
-    if let Some(seed) = args.seed {
-        config.learner.seed = seed;
-    }
+    let (config, resumed_at) = match &args.run.resume {
+        Some(dir) => {
+            let (config, steps) = run_folder::resumed_config(dir, args.steps)?;
+            (config, Some(steps))
+        }
+        None => {
+            let mut config = load_config(&args.config)?;
+            if let Some(steps) = args.steps {
+                config.learner.total_env_steps = steps;
+            }
+            if let Some(seed) = args.seed {
+                config.learner.seed = seed;
+            }
+            (config, None)
+        }
+    };
     let run_dir = args.run.path(&config);
-    run_folder::claim(&run_dir, args.run.overwrite)?;
+    let resume = resumed_at.is_some();
+    if !resume {
+        run_folder::claim(&run_dir, args.run.overwrite)?;
+    }
     // A folder that cannot be written is the flag's fault: a usage error naming it.
     let unwritable = |err: anyhow::Error| {
         CliError::Usage(err.context(format!("--run-dir {} is not writable", run_dir.display())))
@@ -51,9 +63,13 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
     crate::log_file::open(&run_dir.join(run_folder::LOG_FILE))
         .context("opening learner.log")
         .map_err(unwritable)?;
-    let record = RunRecord::of_this_process(&config, &args.config.overrides);
-    run_folder::write_start(&run_dir, &config, &record).map_err(unwritable)?;
-    tracing::info!(run_dir = %run_dir.display(), "run folder ready");
+    if let Some(steps) = resumed_at {
+        run_folder::record_resume(&run_dir, steps).map_err(unwritable)?;
+    } else {
+        let record = RunRecord::of_this_process(&config, &args.config.overrides);
+        run_folder::write_start(&run_dir, &config, &record).map_err(unwritable)?;
+    }
+    tracing::info!(run_dir = %run_dir.display(), resume, "run folder ready");
     let stop = crate::shutdown::stop_flag()?;
     let options = LearnerOptions {
         config,
@@ -63,8 +79,13 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
             connect: args.connect,
         },
         run_dir,
+        resume,
     };
-    let summary = run(&options, stop).map_err(|e| CliError::Runtime(e.into()))?;
+    let summary = run(&options, stop).map_err(|e| match e {
+        // A checkpoint that cannot be resumed is the flag's fault.
+        LearnerError::Resume(_) => CliError::Usage(e.into()),
+        e => CliError::Runtime(e.into()),
+    })?;
     eprintln!(
         "learner: {} env steps, {} episodes, policy version {}, last eval success rate {}, checkpoint {}",
         summary.env_steps,

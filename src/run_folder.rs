@@ -50,15 +50,87 @@ pub struct RunDirArg {
     /// Delete the run that `--run-dir` already holds and start a new one there.
     #[arg(long)]
     pub overwrite: bool,
+    /// Go on with the run in this folder from its checkpoint: its config and seed, every
+    /// counter, buffer and optimiser as saved, its metrics continued (`--steps` may set a new
+    /// total).
+    #[arg(
+        long,
+        value_name = "RUN_DIR",
+        conflicts_with_all = ["run_dir", "overwrite", "config", "overrides", "seed"]
+    )]
+    pub resume: Option<PathBuf>,
 }
 
 impl RunDirArg {
-    /// The run folder of a run of `config` (the flag, or [`default_path`] now).
+    /// The run folder of a run of `config` (`--resume`, `--run-dir`, or [`default_path`] now).
     pub fn path(&self, config: &Config) -> PathBuf {
-        self.run_dir
+        self.resume
             .clone()
+            .or_else(|| self.run_dir.clone())
             .unwrap_or_else(|| default_path(config, SystemTime::now()))
     }
+}
+
+/// The config of the run that `--resume` names (its checkpoint's), with `steps` as the new
+/// total if given, and the step the checkpoint was taken at. A folder without a checkpoint
+/// this build can resume (missing, of another format, a damaged file) is a usage error
+/// naming the flag and the file.
+pub fn resumed_config(dir: &Path, steps: Option<u64>) -> Result<(Config, u64), CliError> {
+    let refused = |e: csr_learner::checkpoint::CheckpointError| {
+        CliError::Usage(anyhow!("--resume {}: cannot resume: {e}", dir.display()))
+    };
+    let state = csr_learner::checkpoint::verify(dir).map_err(refused)?;
+    let mut config = csr_learner::checkpoint::load_config(dir).map_err(refused)?;
+    if let Some(steps) = steps {
+        config.learner.total_env_steps = steps;
+    }
+    Ok((config, state.env_steps))
+}
+
+/// Appends a `[[resumed]]` record to the run's `run.toml`: who resumed it, when, from which
+/// step.
+pub fn record_resume(dir: &Path, env_steps: u64) -> anyhow::Result<()> {
+    #[derive(Serialize)]
+    struct Resumed {
+        resumed: [ResumeRecord; 1],
+    }
+    #[derive(Serialize)]
+    struct ResumeRecord {
+        command: Vec<String>,
+        csr_version: String,
+        git_commit: Option<String>,
+        hostname: String,
+        time: String,
+        from_env_steps: u64,
+    }
+    let record = Resumed {
+        resumed: [ResumeRecord {
+            command: launcher_command(),
+            csr_version: env!("CARGO_PKG_VERSION").to_owned(),
+            git_commit: option_env!("CSR_GIT_COMMIT").map(str::to_owned),
+            hostname: hostname(),
+            time: humantime::format_rfc3339_seconds(SystemTime::now()).to_string(),
+            from_env_steps: env_steps,
+        }],
+    };
+    let path = dir.join(RUN_FILE);
+    let text = toml::to_string(&record).context("serialising the resume record")?;
+    let mut file = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    std::io::Write::write_all(&mut file, format!("\n{text}").as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// The command the user ran: `csr train ...` when it started this learner, else this
+/// process's own command line.
+fn launcher_command() -> Vec<String> {
+    std::env::var(LAUNCHER_ENV)
+        .ok()
+        .and_then(|json| serde_json::from_str(&json).ok())
+        .unwrap_or_else(|| std::env::args().collect())
 }
 
 /// The default run folder of a run: `runs/<task>__s<seed>__<UTC yyyymmdd-hhmmss>`.
@@ -149,14 +221,9 @@ pub struct RunRecord {
 impl RunRecord {
     /// The record of the learner this process is, with `config` resolved.
     pub fn of_this_process(config: &Config, overrides: &[String]) -> Self {
-        let learner_command: Vec<String> = std::env::args().collect();
-        let command = std::env::var(LAUNCHER_ENV)
-            .ok()
-            .and_then(|json| serde_json::from_str(&json).ok())
-            .unwrap_or_else(|| learner_command.clone());
         Self {
-            command,
-            learner_command,
+            command: launcher_command(),
+            learner_command: std::env::args().collect(),
             overrides: overrides.to_vec(),
             csr_version: env!("CARGO_PKG_VERSION").to_owned(),
             git_commit: option_env!("CSR_GIT_COMMIT").map(str::to_owned),

@@ -32,16 +32,25 @@ pub struct TrainArgs {
 
 /// Runs `csr train`.
 pub fn run(args: TrainArgs) -> Result<(), CliError> {
-    let mut config = load_config(&args.config)?;
     if args.actors == 0 {
         return Err(CliError::Usage(anyhow!("--actors must be at least 1")));
     }
-    if let Some(seed) = args.seed {
-        config.learner.seed = seed;
-    }
+    let config = match &args.run.resume {
+        // Checked here too, so that a bad folder is refused before anything starts.
+        Some(dir) => run_folder::resumed_config(dir, args.steps)?.0,
+        None => {
+            let mut config = load_config(&args.config)?;
+            if let Some(seed) = args.seed {
+                config.learner.seed = seed;
+            }
+            config
+        }
+    };
     let run_dir = args.run.path(&config);
-    // Refused here, before anything starts; the learner then finds the folder free.
-    run_folder::claim(&run_dir, args.run.overwrite)?;
+    if args.run.resume.is_none() {
+        // Refused here, before anything starts; the learner then finds the folder free.
+        run_folder::claim(&run_dir, args.run.overwrite)?;
+    }
     let stamp = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -58,10 +67,15 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
             serde_json::to_string(&command).context("recording the command line")?,
         )
         .arg("learner")
-        .args(args.config.to_args())
-        .arg("--run-dir")
-        .arg(&run_dir)
         .args(["--run-id", &run_id, "--listen", &endpoint]);
+    if args.run.resume.is_some() {
+        learner.arg("--resume").arg(&run_dir);
+    } else {
+        learner
+            .args(args.config.to_args())
+            .arg("--run-dir")
+            .arg(&run_dir);
+    }
     if let Some(steps) = args.steps {
         learner.args(["--steps", &steps.to_string()]);
     }

@@ -131,6 +131,22 @@ impl LearnerSetup {
         }
     }
 
+    /// `csr actor --id id` joining this setup's learner, logging to `<id>.log`.
+    fn spawn_actor(&self, id: &str) -> Reaped {
+        spawn(
+            &[
+                "actor",
+                "--connect",
+                &self.endpoint,
+                "--run-id",
+                &self.run_id,
+                "--id",
+                id,
+            ],
+            &self.dir.join(format!("{id}.log")),
+        )
+    }
+
     /// `csr learner` of this setup, with `extra` flags.
     fn spawn_learner(&self, extra: &[&str]) -> Reaped {
         spawn_learner(
@@ -208,26 +224,11 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     let LearnerSetup {
         dir,
         run_dir,
-        endpoint,
-        run_id,
         log: learner_log,
         ..
     } = &setup;
     let mut learner = setup.spawn_learner(&["--steps", &TOTAL_STEPS.to_string()]);
-    let actor = |id: &str| {
-        spawn(
-            &[
-                "actor",
-                "--connect",
-                endpoint,
-                "--run-id",
-                run_id,
-                "--id",
-                id,
-            ],
-            &dir.join(format!("{id}.log")),
-        )
-    };
+    let actor = |id: &str| setup.spawn_actor(id);
     // The second actor joins late, when the first already has the learner's credit: it must
     // get its share, and the first must not run far ahead on stale policies.
     let mut first = actor("actor-a");
@@ -746,28 +747,9 @@ fn a_sweep_trains_each_seed_into_its_own_run_folder() {
 #[test]
 fn an_actor_paused_past_the_lease_gets_credit_again() {
     let setup = LearnerSetup::new("pause");
-    let LearnerSetup {
-        dir,
-        run_dir,
-        endpoint,
-        run_id,
-        log,
-        ..
-    } = &setup;
+    let LearnerSetup { run_dir, log, .. } = &setup;
     let _learner = setup.spawn_learner(&[]);
-    let actor_log = dir.join("actor.log");
-    let actor = spawn(
-        &[
-            "actor",
-            "--connect",
-            endpoint,
-            "--run-id",
-            run_id,
-            "--id",
-            "sleeper",
-        ],
-        &actor_log,
-    );
+    let actor = setup.spawn_actor("sleeper");
     let steps = || {
         values(&metrics(run_dir), "actor/sleeper/env_steps")
             .last()
@@ -827,4 +809,130 @@ fn a_bad_endpoint_or_an_unwritable_run_folder_exits_with_code_2_naming_the_flag(
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("--run-dir"), "{stderr}");
+}
+
+/// `env_steps` of the state file of `run_dir`'s checkpoint, once there is one.
+fn checkpoint_steps(run_dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(run_dir.join("checkpoint/state.toml")).ok()?;
+    let state: toml::Table = text.parse().ok()?;
+    u64::try_from(state.get("env_steps")?.as_integer()?).ok()
+}
+
+#[test]
+fn a_learner_killed_after_a_checkpoint_resumes_with_one_series_of_metrics() {
+    let setup = LearnerSetup::new("resume");
+    let LearnerSetup { dir, run_dir, .. } = &setup;
+    let mut learner = setup.spawn_learner(&["--set", "learner.checkpoint_every_steps=1000"]);
+    let mut actor = setup.spawn_actor("a");
+    wait_for(
+        "a checkpoint past the warm-up",
+        Duration::from_secs(180),
+        || checkpoint_steps(run_dir).is_some_and(|steps| steps >= 2000),
+    );
+    // Let the run go past its checkpoint, so that rows exist which the resume must drop.
+    let saved = checkpoint_steps(run_dir).unwrap();
+    wait_for(
+        "metrics past the checkpoint",
+        Duration::from_secs(120),
+        || {
+            let rows = metrics(run_dir);
+            rows.iter().any(|r| r.0 > saved + 300) && checkpoint_steps(run_dir) == Some(saved)
+        },
+    );
+    // SIGKILL: no final checkpoint, the metrics file ends wherever it was.
+    learner.kill().unwrap();
+    learner.wait().unwrap();
+    actor.kill().unwrap();
+    actor.wait().unwrap();
+    let saved = checkpoint_steps(run_dir).unwrap();
+
+    let total = saved + 1500;
+    let resume_log = dir.join("resume.log");
+    let mut resumed = spawn(
+        &[
+            "train",
+            "--resume",
+            run_dir.to_str().unwrap(),
+            "--steps",
+            &total.to_string(),
+            "--actors",
+            "1",
+        ],
+        &resume_log,
+    );
+    let status = exit_within(&mut resumed, Duration::from_secs(240), &resume_log);
+    assert!(status.success(), "{}", log_text(&resume_log));
+    assert!(checkpoint_steps(run_dir).unwrap() >= total);
+    let learner_log = log_text(&run_dir.join("learner.log"));
+    assert!(
+        learner_log.contains("resuming from the checkpoint"),
+        "{learner_log}"
+    );
+
+    // One series: the replay size is never written twice for a step and never shrinks; its
+    // first value after the resume is the checkpoint's buffer (every step so far), not 0.
+    let rows = metrics(run_dir);
+    let sizes: Vec<(u64, f64)> = rows
+        .iter()
+        .filter(|r| r.1 == "replay/low_size")
+        .map(|r| (r.0, r.2))
+        .collect();
+    for pair in sizes.windows(2) {
+        assert!(
+            pair[1].0 > pair[0].0 && pair[1].1 >= pair[0].1,
+            "replay/low_size goes {:?} -> {:?}",
+            pair[0],
+            pair[1]
+        );
+    }
+    let after = sizes.iter().find(|(step, _)| *step > saved).unwrap();
+    assert!(
+        after.1 >= saved as f64,
+        "{after:?} after the resume at {saved}"
+    );
+    let record = std::fs::read_to_string(run_dir.join("run.toml")).unwrap();
+    let record: toml::Table = record.parse().unwrap();
+    let resumes = record["resumed"].as_array().unwrap();
+    assert_eq!(resumes.len(), 1, "{record}");
+    assert_eq!(
+        resumes[0]["from_env_steps"].as_integer(),
+        Some(saved as i64)
+    );
+
+    // Bad resumes are usage errors naming what is wrong, before anything starts.
+    let learner_resume = |extra: &[&str]| {
+        Command::new(CSR)
+            .args([
+                "learner",
+                "--listen",
+                &csr_protocol::free_loopback_endpoint().unwrap(),
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let replay = run_dir.join("checkpoint/low_replay.bin");
+    let mut bytes = std::fs::read(&replay).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40;
+    std::fs::write(&replay, bytes).unwrap();
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &["--resume", run_dir.to_str().unwrap()],
+            "low_replay.bin: damaged",
+        ),
+        (&["--resume", empty.to_str().unwrap()], "--resume"),
+        (
+            &["--resume", run_dir.to_str().unwrap(), "--seed", "3"],
+            "--seed",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = learner_resume(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
 }

@@ -22,6 +22,7 @@ use std::collections::HashMap;
 
 use csr_config::CountStaleness;
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 /// Counts below this after a decay are dropped, so the map does not grow without bound.
 const NEGLIGIBLE_COUNT: f32 = 1e-3;
@@ -30,8 +31,8 @@ const NEGLIGIBLE_COUNT: f32 = 1e-3;
 pub type Cell = Vec<i32>;
 
 /// Visit counts of the cells of the causal space, plain data: what the learner broadcasts to
-/// actors and what actors send back to be merged.
-#[derive(Debug, Clone, PartialEq)]
+/// actors, what actors send back to be merged, and what a checkpoint keeps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CountSnapshot {
     /// Causal dimension of every cell.
     pub dim: usize,
@@ -89,6 +90,11 @@ impl VisitCounts {
     /// Causal dimension of the grid.
     pub fn dim(&self) -> usize {
         self.dim
+    }
+
+    /// Edge length of a cell.
+    pub fn cell_size(&self) -> f32 {
+        self.cell_size
     }
 
     /// Number of cells with a non-zero count.

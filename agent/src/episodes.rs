@@ -21,9 +21,12 @@
 use std::collections::VecDeque;
 
 use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{AgentError, state};
 
 /// One finished episode: `T + 1` observations `s_0..s_T` and the `T` actions between them.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     /// Observations, row-major `[T + 1, obs_dim]`.
     pub observations: Vec<f32>,
@@ -66,6 +69,15 @@ pub struct ContrastiveBatch {
     pub num_positives: usize,
     /// Negatives per anchor.
     pub num_negatives: usize,
+}
+
+/// What [`EpisodeStore::state_bytes`] saves: `E` is a borrowed or an owned list of episodes.
+#[derive(Serialize, Deserialize)]
+struct StoreState<E> {
+    obs_dim: usize,
+    action_dim: usize,
+    first_id: u64,
+    episodes: E,
 }
 
 /// A bounded store of whole episodes, oldest evicted first.
@@ -164,6 +176,54 @@ impl EpisodeStore {
             self.transition_ends.push(transitions);
             self.state_ends.push(states);
         }
+    }
+
+    /// The store as bytes, for a checkpoint ([`EpisodeStore::from_state_bytes`] reads them).
+    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        state::encode(&StoreState {
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            first_id: self.first_id,
+            episodes: &self.episodes,
+        })
+    }
+
+    /// A store of `capacity` episodes holding what [`EpisodeStore::state_bytes`] wrote, with
+    /// the same episode ids; refused unless the rows are `obs_dim` and `action_dim` wide and
+    /// every episode is whole.
+    pub fn from_state_bytes(
+        bytes: &[u8],
+        obs_dim: usize,
+        action_dim: usize,
+        capacity: usize,
+    ) -> Result<Self, AgentError> {
+        let saved: StoreState<VecDeque<Episode>> = state::decode(bytes, "episode store")?;
+        let corrupt = |why: String| Err(AgentError::CorruptState(format!("episode store: {why}")));
+        if (saved.obs_dim, saved.action_dim) != (obs_dim, action_dim) {
+            return corrupt(format!(
+                "rows of {} observation and {} action numbers, expected {obs_dim} and {action_dim}",
+                saved.obs_dim, saved.action_dim
+            ));
+        }
+        if saved.episodes.len() > capacity {
+            return corrupt(format!(
+                "{} episodes, more than its capacity {capacity}",
+                saved.episodes.len()
+            ));
+        }
+        let mut store = Self::new(obs_dim, action_dim, capacity);
+        for (i, episode) in saved.episodes.into_iter().enumerate() {
+            let steps = episode.actions.len() / action_dim;
+            let whole = episode.actions.len() % action_dim == 0
+                && steps > 0
+                && episode.observations.len() == (steps + 1) * obs_dim;
+            if !whole {
+                return corrupt(format!("episode {i} is not whole"));
+            }
+            store.push(episode);
+        }
+        store.first_id = saved.first_id;
+        Ok(store)
     }
 
     /// The observation row of a state still held, `None` once evicted.

@@ -20,6 +20,10 @@ pub enum AgentError {
         /// Which network.
         network: &'static str,
     },
+    /// Saved training state (optimiser records, counters, buffers) that could not be decoded
+    /// or does not fit the component it is loaded into.
+    #[error("corrupt training state: {0}")]
+    CorruptState(String),
     /// A batch or an observation whose sizes do not fit the network.
     #[error("shape mismatch: {0}")]
     Shape(String),

@@ -9,6 +9,7 @@
 //! - [`td3::PolicyNet`]: the inference-only actor that actor processes run every step, built from
 //!   [`td3::Td3::actor_bytes`].
 //! - [`weights`]: any burn module to and from bytes (burnpack behind an architecture header).
+//! - [`state`]: training state (optimisers, targets, RNGs, counters) as bytes, for resuming.
 //! - [`device::Backend`]: the one place where the burn backend (flex by default) is chosen.
 //! - [`AgentError`]: the crate's error type.
 //!
@@ -43,6 +44,7 @@ pub mod loss;
 pub mod nn;
 pub mod representation;
 pub mod rnd;
+pub mod state;
 pub mod subgoal_space;
 pub mod td3;
 pub mod weights;

@@ -21,7 +21,8 @@ use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::nn::{Mlp, MlpConfig};
 use crate::representation::{row_count, tensor};
-use crate::{AgentError, loss, weights};
+use crate::{AgentError, loss, state, weights};
+use serde::{Deserialize, Serialize};
 
 /// RND predictor and frozen target with the predictor's optimiser.
 pub struct Rnd {
@@ -116,7 +117,34 @@ impl Rnd {
         weights::load_bytes(&mut self.target, bytes)
     }
 
+    /// Everything [`Rnd::load_state_bytes`] needs to go on training as this one would: both
+    /// networks and the predictor's optimiser state.
+    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        state::encode(&RndState {
+            predictor: self.predictor_bytes()?,
+            target: self.target_bytes()?,
+            optim: state::optimizer_bytes(&self.optim)?,
+        })
+    }
+
+    /// Loads what [`Rnd::state_bytes`] wrote, from an `Rnd` of the same config.
+    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        let saved: RndState = state::decode(bytes, "RND state")?;
+        self.load_predictor(&saved.predictor)?;
+        self.load_target(&saved.target)?;
+        self.optim = state::load_optimizer(FusedAdam::default().init(), &saved.optim)?;
+        Ok(())
+    }
+
     fn target_device(&self) -> Device {
         self.target.layers[0].weight.device()
     }
+}
+
+/// What [`Rnd::state_bytes`] saves.
+#[derive(Serialize, Deserialize)]
+struct RndState {
+    predictor: Vec<u8>,
+    target: Vec<u8>,
+    optim: Vec<u8>,
 }

@@ -16,12 +16,13 @@ use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use csr_config::Td3Config;
-use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
 
 use crate::adam::FusedAdam;
 use crate::nn::polyak_update;
+use crate::state::{self, RngState, TrainingRng};
 use crate::{AgentError, weights};
 
 /// One minibatch of transitions, row-major f32 slices as the learner's replay stores them.
@@ -96,7 +97,7 @@ pub struct Td3 {
     /// Action scale and offset as `[1, action_dim]` rows (constants, built once).
     action_scale: Tensor<2>,
     action_offset: Tensor<2>,
-    rng: StdRng,
+    rng: TrainingRng,
     updates: u64,
     /// Coefficient of `E[u^2]` in the actor loss, `u` the pre-tanh actions (0: plain TD3).
     pre_tanh_penalty: f32,
@@ -135,7 +136,7 @@ impl Td3 {
             spec,
             config: config.clone(),
             device,
-            rng: StdRng::seed_from_u64(seed),
+            rng: TrainingRng::seed_from_u64(seed),
             updates: 0,
             pre_tanh_penalty: 0.0,
         }
@@ -252,17 +253,41 @@ impl Td3 {
         weights::to_bytes(&self.critic.valid())
     }
 
-    /// Loads actor and critic weights written by [`Td3::actor_bytes`] / [`Td3::critic_bytes`]
-    /// (a checkpoint); targets are reset to the loaded networks, optimiser state is kept.
-    pub fn load_bytes(&mut self, actor: &[u8], critic: &[u8]) -> Result<(), AgentError> {
-        let mut new_actor = self.actor.valid();
-        weights::load_bytes(&mut new_actor, actor)?;
-        let mut new_critic = self.critic.valid();
-        weights::load_bytes(&mut new_critic, critic)?;
-        self.actor_target = new_actor.clone();
-        self.critic_target = new_critic.clone();
-        self.actor = new_actor.to_device(&self.device).train();
-        self.critic = new_critic.to_device(&self.device).train();
+    /// Everything [`Td3::load_state_bytes`] needs to go on training exactly as this one would:
+    /// the four networks, both optimisers' states, the noise RNG and the update count.
+    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        state::encode(&Td3State {
+            actor: self.actor_bytes()?,
+            critic: self.critic_bytes()?,
+            actor_target: weights::to_bytes(&self.actor_target)?,
+            critic_target: weights::to_bytes(&self.critic_target)?,
+            actor_optim: state::optimizer_bytes(&self.actor_optim)?,
+            critic_optim: state::optimizer_bytes(&self.critic_optim)?,
+            rng: RngState::of(&self.rng),
+            updates: self.updates,
+        })
+    }
+
+    /// Loads what [`Td3::state_bytes`] wrote, from a `Td3` of the same shapes.
+    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        let saved: Td3State = state::decode(bytes, "TD3 state")?;
+        let mut actor = self.actor.valid();
+        weights::load_bytes(&mut actor, &saved.actor)?;
+        let mut critic = self.critic.valid();
+        weights::load_bytes(&mut critic, &saved.critic)?;
+        let mut actor_target = self.actor_target.clone();
+        weights::load_bytes(&mut actor_target, &saved.actor_target)?;
+        let mut critic_target = self.critic_target.clone();
+        weights::load_bytes(&mut critic_target, &saved.critic_target)?;
+        let fresh = || FusedAdam::default().init();
+        self.actor_optim = state::load_optimizer(fresh(), &saved.actor_optim)?;
+        self.critic_optim = state::load_optimizer(fresh(), &saved.critic_optim)?;
+        self.actor = actor.to_device(&self.device).train();
+        self.critic = critic.to_device(&self.device).train();
+        self.actor_target = actor_target;
+        self.critic_target = critic_target;
+        self.rng = saved.rng.restore();
+        self.updates = saved.updates;
         Ok(())
     }
 
@@ -270,6 +295,19 @@ impl Td3 {
     fn tensor(&self, data: &[f32], rows: usize, cols: usize) -> Tensor<2> {
         Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), &self.device)
     }
+}
+
+/// What [`Td3::state_bytes`] saves.
+#[derive(Serialize, Deserialize)]
+struct Td3State {
+    actor: Vec<u8>,
+    critic: Vec<u8>,
+    actor_target: Vec<u8>,
+    critic_target: Vec<u8>,
+    actor_optim: Vec<u8>,
+    critic_optim: Vec<u8>,
+    rng: RngState,
+    updates: u64,
 }
 
 /// Moves `module` out of its slot, leaving a cheap stand-in (`stand_in`'s shared weights) until

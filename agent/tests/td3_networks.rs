@@ -112,18 +112,89 @@ fn actor_weights_round_trip_bit_exactly_into_a_policy() {
     );
 }
 
+/// The columns of a batch: obs, action, reward, next obs, done.
+type Columns = [Vec<f32>; 5];
+
+/// A batch of `n` rows for a `Td3` of 3-d observations and 2-d actions, varying with `k`.
+fn varied_batch(n: usize, k: usize) -> Columns {
+    let v = |i: usize, m: usize| ((i * 31 + k * 17 + m) % 23) as f32 / 11.5 - 1.0;
+    [
+        (0..n * 3).map(|i| v(i, 1)).collect(),
+        (0..n * 2).map(|i| v(i, 2)).collect(),
+        (0..n).map(|i| v(i, 3)).collect(),
+        (0..n * 3).map(|i| v(i, 4)).collect(),
+        (0..n).map(|i| f32::from(u8::from(i % 5 == 0))).collect(),
+    ]
+}
+
+fn update_with(td3: &mut Td3, k: usize) -> (u32, Option<u32>) {
+    let [obs, action, reward, next_obs, done] = varied_batch(8, k);
+    let losses = td3
+        .update(&Batch {
+            obs: &obs,
+            action: &action,
+            reward: &reward,
+            next_obs: &next_obs,
+            done: &done,
+        })
+        .unwrap();
+    (
+        losses.critic_loss.to_bits(),
+        losses.actor_loss.map(f32::to_bits),
+    )
+}
+
 #[test]
-fn checkpoint_round_trip_restores_the_same_policy() {
+fn a_restored_state_trains_on_exactly_as_the_saved_one() {
     let config = small_config();
     let bounds = ActionBounds::symmetric(2, 1.0);
-    let src = Td3::new(3, bounds.clone(), &config, Backend::Flex, 1);
+    let mut src = Td3::new(3, bounds.clone(), &config, Backend::Flex, 1);
+    // Five updates: Adam moments, the delayed actor's phase, targets and the noise RNG moved.
+    for k in 0..5 {
+        update_with(&mut src, k);
+    }
     let mut dst = Td3::new(3, bounds, &config, Backend::Flex, 2);
-    let obs = [0.3, -0.2, 0.9];
-    assert_ne!(src.act(&obs).unwrap(), dst.act(&obs).unwrap());
-    dst.load_bytes(&src.actor_bytes().unwrap(), &src.critic_bytes().unwrap())
-        .unwrap();
-    assert_eq!(src.act(&obs).unwrap(), dst.act(&obs).unwrap());
-    assert_eq!(src.critic_bytes().unwrap(), dst.critic_bytes().unwrap());
+    dst.load_state_bytes(&src.state_bytes().unwrap()).unwrap();
+    assert_eq!(dst.updates(), 5);
+    for k in 5..9 {
+        assert_eq!(
+            update_with(&mut src, k),
+            update_with(&mut dst, k),
+            "update {k}"
+        );
+    }
+    // The weights are equal too (the optimiser records' byte order follows a hash map, so
+    // whole states are compared through what they do).
+    assert!(src.actor_bytes().unwrap() == dst.actor_bytes().unwrap());
+    assert!(src.critic_bytes().unwrap() == dst.critic_bytes().unwrap());
+}
+
+#[test]
+fn a_state_of_other_shapes_is_refused() {
+    let config = small_config();
+    let src = Td3::new(
+        3,
+        ActionBounds::symmetric(2, 1.0),
+        &config,
+        Backend::Flex,
+        1,
+    );
+    let mut wider = Td3::new(
+        4,
+        ActionBounds::symmetric(2, 1.0),
+        &config,
+        Backend::Flex,
+        1,
+    );
+    let err = wider
+        .load_state_bytes(&src.state_bytes().unwrap())
+        .unwrap_err();
+    assert!(
+        matches!(err, AgentError::ArchitectureMismatch { .. }),
+        "{err}"
+    );
+    let err = wider.load_state_bytes(b"not a state").unwrap_err();
+    assert!(matches!(err, AgentError::CorruptState(_)), "{err}");
 }
 
 #[test]

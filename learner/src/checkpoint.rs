@@ -1,18 +1,29 @@
 //! Checkpoints: `<run_dir>/checkpoint/` holds the resolved config, every network's burnpack
-//! weights and a small state file (written last, so a folder with a state file is complete).
+//! weights (what evaluation reads), the whole training state (what `--resume` reads: optimisers,
+//! targets, replay buffers, episode store, counts, RNGs, ledgers; [`Trainer::state_files`]) and
+//! a small state file, written last, with the format version, the counters and a CRC-32 of every
+//! other file. A folder with a state file is complete; a file whose checksum does not match is
+//! refused by name.
 //!
 //! A new checkpoint is written to `checkpoint.partial/` (each file and the folder fsynced),
 //! the old one is renamed aside to `checkpoint.previous/`, the new one renamed in, and only then
 //! the old one deleted: a complete checkpoint exists at every instant, and a reader that finds
 //! no `checkpoint/` (a crash between the two renames) takes `checkpoint.previous/`.
 
+use std::collections::BTreeMap;
 use std::io;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use csr_config::Config;
 use csr_protocol::{Bundle, CountSnapshot, Shapes};
+use serde::{Deserialize, Serialize};
 
-use crate::trainer::{Trainer, checkpoint_files as files};
+use crate::trainer::{Trainer, checkpoint_files as files, state_files};
+
+/// The checkpoint format this build writes and resumes from. Format 1 (no `format` key, no
+/// training state) still loads for evaluation.
+pub const FORMAT: u32 = 2;
 
 /// Name of the checkpoint folder inside a run folder.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
@@ -56,6 +67,52 @@ pub enum CheckpointError {
     /// The networks could not be serialised.
     #[error(transparent)]
     Agent(#[from] csr_agent::AgentError),
+    /// A file that is there but cannot be used: another format, a checksum that does not
+    /// match, contents that do not decode or do not fit the run.
+    #[error("checkpoint file {path}: {why}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        why: String,
+    },
+}
+
+/// The state file: format, counters, and the checksum of every other file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointState {
+    /// [`FORMAT`] when written by this build; 1 when the key is missing (an older build).
+    #[serde(default = "format_1")]
+    pub format: u32,
+    /// The policy version.
+    pub version: u64,
+    /// Env steps received.
+    pub env_steps: u64,
+    /// Episodes received.
+    pub episodes: u64,
+    /// CRC-32 (IEEE) of every other file of the checkpoint, as 8 hex digits, by file name.
+    #[serde(default)]
+    pub checksums: BTreeMap<String, String>,
+}
+
+fn format_1() -> u32 {
+    1
+}
+
+/// The CRC-32 of `bytes` as the state file writes it.
+fn checksum(bytes: &[u8]) -> String {
+    format!("{:08x}", crc32fast::hash(bytes))
+}
+
+/// What [`save`] wrote, for the log and the metrics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Saved {
+    /// The checkpoint folder.
+    pub path: PathBuf,
+    /// Bytes written.
+    pub bytes: u64,
+    /// Seconds the whole save took (serialisation, writes, fsyncs, renames).
+    pub seconds: f64,
 }
 
 fn io_error(path: &Path) -> impl FnOnce(io::Error) -> CheckpointError + '_ {
@@ -80,40 +137,58 @@ pub fn checkpoint_dir(run_or_checkpoint: &Path) -> PathBuf {
     }
 }
 
-/// Writes the trainer's config, networks and counters to `<run_dir>/checkpoint/` (see the
-/// module docs for the order of the steps).
-pub fn save(trainer: &Trainer, run_dir: &Path) -> Result<PathBuf, CheckpointError> {
-    save_until(trainer, run_dir, |_| true)
+/// Writes the trainer's config, networks and training state to `<run_dir>/checkpoint/` (see
+/// the module docs for the order of the steps).
+pub fn save(trainer: &Trainer, run_dir: &Path) -> Result<Saved, CheckpointError> {
+    let started = Instant::now();
+    let mut bytes = 0;
+    let path = save_until(trainer, run_dir, &mut bytes, |_| true)?;
+    Ok(Saved {
+        path,
+        bytes,
+        seconds: started.elapsed().as_secs_f64(),
+    })
 }
 
 /// [`save`], stopping after the first step for which `go_on` returns `false`, as a crash there
 /// would (for tests of what a crash leaves).
+/// `written` counts the bytes written.
 pub fn save_until(
     trainer: &Trainer,
     run_dir: &Path,
+    written: &mut u64,
     mut go_on: impl FnMut(SaveStep) -> bool,
 ) -> Result<PathBuf, CheckpointError> {
     let target = run_dir.join(CHECKPOINT_DIR);
     let partial = run_dir.join(PARTIAL_DIR);
     let previous = run_dir.join(PREVIOUS_DIR);
-    let write = |name: &str, bytes: &[u8]| {
+    let mut write = |name: &str, bytes: &[u8]| {
         let path = partial.join(name);
+        *written += bytes.len() as u64;
         write_synced(&path, bytes).map_err(io_error(&path))
     };
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(io_error(&partial))?;
     }
     std::fs::create_dir_all(&partial).map_err(io_error(&partial))?;
-    write(CONFIG_FILE, trainer.config().to_toml_string().as_bytes())?;
-    for (name, bytes) in trainer.network_files()? {
+    let mut checksums = BTreeMap::new();
+    let config = trainer.config().to_toml_string().into_bytes();
+    let contents = [(CONFIG_FILE, config)]
+        .into_iter()
+        .chain(trainer.network_files()?)
+        .chain(trainer.state_files()?);
+    for (name, bytes) in contents {
         write(name, &bytes)?;
+        checksums.insert(name.to_string(), checksum(&bytes));
     }
-    let state = format!(
-        "version = {}\nenv_steps = {}\nepisodes = {}\n",
-        trainer.version(),
-        trainer.env_steps(),
-        trainer.episodes()
-    );
+    let state = CheckpointState {
+        format: FORMAT,
+        version: trainer.version(),
+        env_steps: trainer.env_steps(),
+        episodes: trainer.episodes(),
+        checksums,
+    };
+    let state = toml::to_string(&state).expect("the state file serialises");
     write(STATE_FILE, state.as_bytes())?;
     sync_dir(&partial).map_err(io_error(&partial))?;
     if !go_on(SaveStep::PartialWritten) {
@@ -157,10 +232,55 @@ fn sync_dir(dir: &Path) -> io::Result<()> {
     std::fs::File::open(dir)?.sync_all()
 }
 
+/// Reads the state file of a checkpoint folder.
+pub fn read_state(dir: &Path) -> Result<CheckpointState, CheckpointError> {
+    let path = dir.join(STATE_FILE);
+    let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+    toml::from_str(&text).map_err(|e| CheckpointError::Invalid {
+        path,
+        why: format!("not a csr checkpoint state file: {}", e.message()),
+    })
+}
+
+/// Reads `name` from the checkpoint folder `dir`, checked against its checksum in `state`
+/// (format 1 has none).
+fn read_checked(
+    dir: &Path,
+    state: &CheckpointState,
+    name: &str,
+) -> Result<Vec<u8>, CheckpointError> {
+    let path = dir.join(name);
+    let bytes = std::fs::read(&path).map_err(io_error(&path))?;
+    if state.format >= 2 {
+        let expected = state
+            .checksums
+            .get(name)
+            .ok_or_else(|| CheckpointError::Invalid {
+                path: path.clone(),
+                why: format!("the state file lists no checksum for {name}"),
+            })?;
+        let found = checksum(&bytes);
+        if &found != expected {
+            return Err(CheckpointError::Invalid {
+                path,
+                why: format!("damaged: CRC-32 {found}, the state file says {expected}"),
+            });
+        }
+    }
+    Ok(bytes)
+}
+
 /// Reads the config of a checkpoint (`dir` is a run folder or its checkpoint folder).
 pub fn load_config(dir: &Path) -> Result<Config, CheckpointError> {
-    let path = checkpoint_dir(dir).join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+    let dir = checkpoint_dir(dir);
+    let state = read_state(&dir)?;
+    let path = dir.join(CONFIG_FILE);
+    let text = String::from_utf8(read_checked(&dir, &state, CONFIG_FILE)?).map_err(|_| {
+        CheckpointError::Invalid {
+            path: path.clone(),
+            why: "not UTF-8".into(),
+        }
+    })?;
     Ok(Config::from_toml_str(&text, &path.display().to_string())?)
 }
 
@@ -168,22 +288,10 @@ pub fn load_config(dir: &Path) -> Result<Config, CheckpointError> {
 /// explore). The weights are checked when the actor's networks load them.
 pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle, CheckpointError> {
     let dir = checkpoint_dir(dir);
-    let read = |name: &str| {
-        let path = dir.join(name);
-        std::fs::read(&path).map_err(io_error(&path))
-    };
-    let state_path = dir.join(STATE_FILE);
-    let state = std::fs::read_to_string(&state_path).map_err(io_error(&state_path))?;
-    let version = state
-        .lines()
-        .find_map(|line| line.strip_prefix("version = "))
-        .and_then(|v| v.trim().parse().ok())
-        .ok_or_else(|| CheckpointError::Io {
-            path: state_path.clone(),
-            cause: io::Error::new(io::ErrorKind::InvalidData, "no `version = N` line"),
-        })?;
+    let state = read_state(&dir)?;
+    let read = |name: &str| read_checked(&dir, &state, name);
     Ok(Bundle {
-        version,
+        version: state.version,
         shapes,
         low_actor: read(files::LOW_ACTOR)?,
         high_actor: read(files::HIGH_ACTOR)?,
@@ -196,6 +304,96 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
             counts: Vec::new(),
         },
     })
+}
+
+/// Checks that a run folder's checkpoint can be resumed: this build's format, and every file
+/// the state file lists present with its checksum. Returns the state file.
+///
+/// # Errors
+/// As [`resume`], for everything but the contents of the files.
+pub fn verify(run_dir: &Path) -> Result<CheckpointState, CheckpointError> {
+    let dir = checkpoint_dir(run_dir);
+    let state = read_resumable_state(&dir)?;
+    for name in state.checksums.keys() {
+        read_checked(&dir, &state, name)?;
+    }
+    Ok(state)
+}
+
+/// The state file of the checkpoint folder `dir`, refused unless it is of [`FORMAT`].
+fn read_resumable_state(dir: &Path) -> Result<CheckpointState, CheckpointError> {
+    let state = read_state(dir)?;
+    if state.format != FORMAT {
+        return Err(CheckpointError::Invalid {
+            path: dir.join(STATE_FILE),
+            why: format!(
+                "checkpoint format {}, this csr resumes format {FORMAT} only{}",
+                state.format,
+                if state.format < FORMAT {
+                    " (an older csr saved networks only: `csr eval` still reads it)"
+                } else {
+                    ""
+                }
+            ),
+        });
+    }
+    Ok(state)
+}
+
+/// The trainer of a run folder's checkpoint, exactly as it was saved, with the checkpoint's
+/// config and state file: what `--resume` starts from. Every file is checked against its
+/// checksum first.
+///
+/// # Errors
+/// [`CheckpointError::Invalid`] naming the file for a checkpoint of another format (format 1
+/// holds networks only: it can be evaluated, not resumed), a damaged file, or training state
+/// that does not fit the config.
+pub fn resume(run_dir: &Path) -> Result<(Trainer, CheckpointState), CheckpointError> {
+    let dir = checkpoint_dir(run_dir);
+    let state = read_resumable_state(&dir)?;
+    let config = load_config(&dir)?;
+    let names = [
+        state_files::LOW_TD3,
+        state_files::HIGH_TD3,
+        state_files::REPRESENTATION,
+        state_files::RND,
+        state_files::LOW_REPLAY,
+        state_files::HIGH_REPLAY,
+        state_files::EPISODE_STORE,
+        state_files::LEARNER,
+    ];
+    let mut contents = BTreeMap::new();
+    for name in names {
+        contents.insert(name, read_checked(&dir, &state, name)?);
+    }
+    let shapes = crate::node::run_shapes(&config).map_err(|e| CheckpointError::Invalid {
+        path: dir.join(CONFIG_FILE),
+        why: e.to_string(),
+    })?;
+    let trainer = Trainer::restore(&config, shapes, |name| {
+        contents.remove(name).unwrap_or_default()
+    })
+    .map_err(|e| CheckpointError::Invalid {
+        path: dir.join(CONFIG_FILE),
+        why: e.to_string(),
+    })?
+    .map_err(|e| CheckpointError::Invalid {
+        path: dir.join(e.file),
+        why: e.cause.to_string(),
+    })?;
+    if (trainer.env_steps(), trainer.version()) != (state.env_steps, state.version) {
+        return Err(CheckpointError::Invalid {
+            path: dir.join(state_files::LEARNER),
+            why: format!(
+                "holds step {} and version {}, the state file says {} and {}",
+                trainer.env_steps(),
+                trainer.version(),
+                state.env_steps,
+                state.version
+            ),
+        });
+    }
+    Ok((trainer, state))
 }
 
 #[cfg(test)]
@@ -240,7 +438,7 @@ mod tests {
             let run_dir = dir.path();
             save(&old, run_dir).unwrap();
             let mut seen = Vec::new();
-            save_until(&new, run_dir, |step| {
+            save_until(&new, run_dir, &mut 0, |step| {
                 seen.push(step);
                 step != crash_after
             })
@@ -272,5 +470,55 @@ mod tests {
         std::fs::create_dir(run_dir.join(CHECKPOINT_DIR)).unwrap();
         assert_eq!(checkpoint_dir(run_dir), run_dir.join(PREVIOUS_DIR));
         assert!(stored_low_actor(run_dir) == low_actor(&old));
+    }
+
+    #[test]
+    fn resume_restores_the_trainer_and_refuses_a_damaged_or_older_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let run_dir = dir.path();
+        let (config, _) = crate::trainer::tests::small_run();
+        // A task the learner knows, so that the checkpoint's config gives the shapes.
+        let mut config = config;
+        config.task.name = "pointmaze-u".into();
+        let shapes = crate::node::run_shapes(&config).unwrap();
+        let trainer = Trainer::new(&config, shapes.clone()).unwrap();
+        let saved = save(&trainer, run_dir).unwrap();
+        assert!(saved.bytes > 0 && saved.seconds >= 0.0);
+        let (resumed, state) = resume(run_dir).unwrap();
+        assert_eq!(state.format, FORMAT);
+        assert!(resumed.network_files().unwrap() == trainer.network_files().unwrap());
+        assert_eq!(resumed.replay_sizes(), trainer.replay_sizes());
+        assert_eq!(verify(run_dir).unwrap(), state);
+
+        // One flipped bit in one file: refused, naming the file.
+        let replay = saved.path.join(state_files::HIGH_REPLAY);
+        let mut bytes = std::fs::read(&replay).unwrap();
+        bytes[40] ^= 1;
+        std::fs::write(&replay, &bytes).unwrap();
+        for err in [resume(run_dir).err().unwrap(), verify(run_dir).unwrap_err()] {
+            let text = err.to_string();
+            assert!(
+                text.contains(state_files::HIGH_REPLAY) && text.contains("damaged"),
+                "{text}"
+            );
+        }
+
+        // A checkpoint of the first format (no `format`, no checksums, no training state) is
+        // still evaluated, but not resumed.
+        save(&trainer, run_dir).unwrap();
+        let state_path = saved.path.join(STATE_FILE);
+        std::fs::write(&state_path, "version = 0\nenv_steps = 0\nepisodes = 0\n").unwrap();
+        assert!(load_bundle(run_dir, shapes, 1.0).is_ok());
+        let text = resume(run_dir).err().unwrap().to_string();
+        assert!(
+            text.contains("format 1") && text.contains("csr eval"),
+            "{text}"
+        );
+        std::fs::write(&state_path, "not = [a state").unwrap();
+        let text = verify(run_dir).unwrap_err().to_string();
+        assert!(
+            text.contains("state.toml") && text.contains("not a csr checkpoint"),
+            "{text}"
+        );
     }
 }

@@ -15,6 +15,10 @@ pub enum LearnerError {
     /// A checkpoint could not be written.
     #[error(transparent)]
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    /// The checkpoint to resume from is missing, of another format, damaged, or does not fit
+    /// its own config: bad input, nothing was started.
+    #[error("cannot resume: {0}")]
+    Resume(crate::checkpoint::CheckpointError),
     /// A loss went NaN or infinite: training stopped before the weights were broadcast or
     /// checkpointed, so the last checkpoint is the last good state.
     #[error(

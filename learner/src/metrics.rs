@@ -3,9 +3,13 @@
 //!
 //! - `<run_dir>/metrics.csv`: long format, one `env_step,wall_seconds,key,value` row per scalar,
 //!   so a new key never changes the header. `wall_seconds` counts from [`Metrics::create`].
-//!   A resumed run appends to the same file.
+//!   A resumed run ([`Metrics::resume`]) goes on in the same file: the rows written after the
+//!   checkpoint it resumes from are dropped first, and its wall time goes on from the last row
+//!   kept, so the file holds one series.
 //! - `<run_dir>/events.out.tfevents.<secs>.<host>`: TensorBoard scalars (`tensorboard
-//!   --logdir <run_dir>`), one new file per [`Metrics::create`].
+//!   --logdir <run_dir>`), one new file per start; a resumed run's file begins with a
+//!   `SessionLog START` event at the checkpoint's step, on which TensorBoard discards the
+//!   older files' events past that step.
 //!
 //! Every scalar is keyed by the environment step (all actors together), as in cleanrl. Writes
 //! are buffered: call [`Metrics::flush`] after each batch of scalars.
@@ -81,6 +85,23 @@ impl Metrics {
             csv: csv::CsvWriter::open(&csv_path(run_dir))?,
             events: tensorboard::EventWriter::create(run_dir)?,
             start: Instant::now(),
+            skipped: 0,
+        })
+    }
+
+    /// Opens the metrics of a run resumed from a checkpoint at `env_step`: `metrics.csv` keeps
+    /// its rows up to that step (those after it came from the part of the run that is being
+    /// redone) and `wall_seconds` goes on from the last one kept; a new event file starts with
+    /// TensorBoard's `SessionLog START` at `env_step`.
+    pub fn resume(run_dir: impl AsRef<Path>, env_step: u64) -> io::Result<Self> {
+        let run_dir = run_dir.as_ref();
+        let wall_offset = csv::truncate_after(&csv_path(run_dir), env_step)?;
+        let mut events = tensorboard::EventWriter::create(run_dir)?;
+        events.session_start(env_step)?;
+        Ok(Self {
+            csv: csv::CsvWriter::open(&csv_path(run_dir))?,
+            events,
+            start: Instant::now() - std::time::Duration::from_secs_f64(wall_offset),
             skipped: 0,
         })
     }

@@ -38,6 +38,9 @@ pub struct LearnerOptions {
     pub address: RunAddress,
     /// Run folder: metrics, checkpoint.
     pub run_dir: PathBuf,
+    /// Whether to go on from the run folder's checkpoint (`--resume`) instead of starting
+    /// afresh; `config` is then the checkpoint's, with at most `total_env_steps` changed.
+    pub resume: bool,
 }
 
 /// What the learner did, when it stops.
@@ -162,14 +165,19 @@ pub fn run(
         learner.evaluate()?;
         learner.flush_metrics()?;
         if learner.trainer.env_steps() >= learner.next_checkpoint {
-            checkpoint::save(&learner.trainer, &options.run_dir)?;
-            let every = learner.config.learner.checkpoint_every_steps;
-            while learner.next_checkpoint <= learner.trainer.env_steps() {
-                learner.next_checkpoint += every;
-            }
+            learner.checkpoint(&options.run_dir)?;
+            learner.next_checkpoint = next_multiple(
+                learner.trainer.env_steps(),
+                learner.config.learner.checkpoint_every_steps,
+            );
         }
     }
     learner.finish(&options.run_dir)
+}
+
+/// The first multiple of `every` after `step` (`every` > 0).
+fn next_multiple(step: u64, every: u64) -> u64 {
+    (step / every + 1) * every
 }
 
 impl<'a> Learner<'a> {
@@ -202,7 +210,24 @@ impl<'a> Learner<'a> {
                 node,
             })
         })?;
-        let trainer = Trainer::new(config, shapes.clone())?;
+        let (trainer, metrics) = if options.resume {
+            let (trainer, state) =
+                checkpoint::resume(&options.run_dir).map_err(LearnerError::Resume)?;
+            tracing::info!(
+                env_steps = state.env_steps,
+                episodes = state.episodes,
+                version = state.version,
+                "resuming from the checkpoint"
+            );
+            let metrics = Metrics::resume(&options.run_dir, state.env_steps)?;
+            (trainer, metrics)
+        } else {
+            let trainer = Trainer::new(config, shapes.clone())?;
+            (trainer, Metrics::create(&options.run_dir)?)
+        };
+        let steps = trainer.env_steps();
+        let mut progress = Progress::new(config.learner.total_env_steps);
+        progress.set_env_steps(steps);
         let limits = Limits::new(config, &csr_tasks::spec_of(&config.task)?);
         runtime.block_on(channels.bundles.publish(&trainer.bundle()?))?;
         tracing::info!(
@@ -216,18 +241,18 @@ impl<'a> Learner<'a> {
             runtime,
             channels,
             trainer,
-            metrics: Metrics::create(&options.run_dir)?,
-            progress: Progress::new(config.learner.total_env_steps),
+            metrics,
+            progress,
             assembler: EpisodeAssembler::new(shapes.obs_dim),
             limits,
             recent_successes: RollingMean::new(SUCCESS_WINDOW),
             actors: HashMap::new(),
             departed: HashMap::new(),
             pending_eval: None,
-            next_eval: config.learner.eval_every_steps,
+            next_eval: next_multiple(steps, config.learner.eval_every_steps),
             eval_ids: 0,
             last_eval_success_rate: None,
-            next_checkpoint: config.learner.checkpoint_every_steps,
+            next_checkpoint: next_multiple(steps, config.learner.checkpoint_every_steps),
             credits_due: true,
             last_credit: Instant::now(),
             last_flush: Instant::now(),
@@ -561,9 +586,27 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
+    /// Writes a checkpoint, and logs and records its size and write time.
+    fn checkpoint(&mut self, run_dir: &std::path::Path) -> Result<PathBuf, LearnerError> {
+        let saved = checkpoint::save(&self.trainer, run_dir)?;
+        let step = self.trainer.env_steps();
+        let megabytes = saved.bytes as f64 / 1e6;
+        tracing::info!(
+            step,
+            megabytes = format!("{megabytes:.1}"),
+            seconds = format!("{:.2}", saved.seconds),
+            "checkpoint written"
+        );
+        self.metrics
+            .scalar(keys::CHECKPOINT_MEGABYTES, step, megabytes)?;
+        self.metrics
+            .scalar(keys::CHECKPOINT_SECONDS, step, saved.seconds)?;
+        Ok(saved.path)
+    }
+
     /// The final checkpoint, then `Control::Stop` to the actors.
     fn finish(mut self, run_dir: &std::path::Path) -> Result<LearnerSummary, LearnerError> {
-        let checkpoint = checkpoint::save(&self.trainer, run_dir)?;
+        let checkpoint = self.checkpoint(run_dir)?;
         self.metrics.flush()?;
         self.progress.finish();
         self.runtime

@@ -4,17 +4,18 @@
 //! episodes and broadcasts what it returns.
 
 use csr_agent::AgentError;
-use csr_agent::counts::VisitCounts;
+use csr_agent::counts::{CountSnapshot, VisitCounts};
 use csr_agent::device::Backend;
 use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
+use csr_agent::state::{self, RngState, TrainingRng};
 use csr_agent::td3::{ActionBounds, Batch as Td3Batch, Td3};
 use csr_config::{Config, IntrinsicReward};
 use csr_protocol::{Bundle, Shapes};
 use csr_tasks::TaskName;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
 
 use crate::LearnerError;
 use crate::assembly::Episode;
@@ -64,7 +65,7 @@ const DIAGNOSTIC_STATES: usize = 4096;
 /// How many high-level updates a round owes: `high_updates_per_step / low_updates_per_step`
 /// of the low-level updates it runs, with the fraction left over carried to the next round, so
 /// that over a run the high level gets exactly its share (short episodes included).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct HighLevelSchedule {
     carry: f64,
 }
@@ -124,7 +125,7 @@ pub struct Trainer {
     store: EpisodeStore,
     rate: RateLimiter,
     high_schedule: HighLevelSchedule,
-    rng: StdRng,
+    rng: TrainingRng,
     low_batch: LowLevelBatch,
     high_batch: Batch,
     /// How the subgoals of the episodes since the last representation round fared.
@@ -231,7 +232,7 @@ impl Trainer {
             store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
             rate,
             high_schedule: HighLevelSchedule::default(),
-            rng: StdRng::seed_from_u64(seed + 4),
+            rng: TrainingRng::seed_from_u64(seed + 4),
             episodes: 0,
             version: 0,
             shapes,
@@ -524,6 +525,151 @@ impl Trainer {
     }
 }
 
+/// Why [`Trainer::restore`] could not use a checkpoint's training state.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {cause}")]
+pub struct RestoreError {
+    /// The file of [`state_files`] at fault.
+    pub file: &'static str,
+    /// What was wrong with it.
+    pub cause: AgentError,
+}
+
+/// What [`Trainer::state_files`] keeps in [`state_files::LEARNER`]: the counters and the
+/// small state of the trainer itself.
+#[derive(Serialize, Deserialize)]
+struct LearnerState {
+    episodes: u64,
+    version: u64,
+    env_steps: u64,
+    updates: u64,
+    high_schedule: HighLevelSchedule,
+    rng: RngState,
+    /// Sorted by cell, so equal counts give equal bytes.
+    counts: CountSnapshot,
+}
+
+impl Trainer {
+    /// Everything beyond [`Trainer::network_files`] that training needs to go on exactly where
+    /// it is, as `(file name of` [`state_files`]`, bytes)`: both TD3 levels, the
+    /// representation and RND with their optimisers, targets and RNGs, both replay buffers, the
+    /// episode store, the visit counts, the rate limiter's ledger, the high-level schedule, the
+    /// trainer's RNG and its counters. Not saved: the subgoal statistics gathered since the
+    /// last representation round (diagnostics only; they start again at a resume).
+    pub fn state_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        let learner = state::encode(&LearnerState {
+            episodes: self.episodes,
+            version: self.version,
+            env_steps: self.rate.env_steps(),
+            updates: self.rate.updates(),
+            high_schedule: self.high_schedule,
+            rng: RngState::of(&self.rng),
+            counts: self.counts.snapshot(),
+        })?;
+        Ok(vec![
+            (state_files::LOW_TD3, self.low.state_bytes()?),
+            (state_files::HIGH_TD3, self.high.state_bytes()?),
+            (
+                state_files::REPRESENTATION,
+                self.representation.state_bytes()?,
+            ),
+            (state_files::RND, self.rnd.state_bytes()?),
+            (state_files::LOW_REPLAY, self.low_replay.to_bytes()),
+            (state_files::HIGH_REPLAY, self.high_replay.to_bytes()),
+            (state_files::EPISODE_STORE, self.store.state_bytes()?),
+            (state_files::LEARNER, learner),
+        ])
+    }
+
+    /// A trainer of `config` and `shapes` in the state that [`Trainer::state_files`] wrote;
+    /// `file` gives the bytes of each of [`state_files`] by name.
+    ///
+    /// # Errors
+    /// [`LearnerError`] when the config names no known task; a [`RestoreError`] naming the
+    /// file whose bytes do not decode or do not fit this config's shapes.
+    pub fn restore(
+        config: &Config,
+        shapes: Shapes,
+        mut file: impl FnMut(&'static str) -> Vec<u8>,
+    ) -> Result<Result<Self, RestoreError>, LearnerError> {
+        let mut trainer = Self::new(config, shapes)?;
+        Ok(trainer.load_state(&mut file).map(|()| trainer))
+    }
+
+    fn load_state(
+        &mut self,
+        file: &mut impl FnMut(&'static str) -> Vec<u8>,
+    ) -> Result<(), RestoreError> {
+        let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
+        let replay = |bytes: Vec<u8>, spec: &ReplaySpec| {
+            ReplayBuffer::from_bytes(&bytes, spec)
+                .map_err(|e| AgentError::CorruptState(e.to_string()))
+        };
+        use state_files::*;
+        self.low
+            .load_state_bytes(&file(LOW_TD3))
+            .map_err(at(LOW_TD3))?;
+        self.high
+            .load_state_bytes(&file(HIGH_TD3))
+            .map_err(at(HIGH_TD3))?;
+        self.representation
+            .load_state_bytes(&file(REPRESENTATION))
+            .map_err(at(REPRESENTATION))?;
+        self.rnd.load_state_bytes(&file(RND)).map_err(at(RND))?;
+        self.low_replay =
+            replay(file(LOW_REPLAY), &self.low_replay.spec().clone()).map_err(at(LOW_REPLAY))?;
+        self.high_replay =
+            replay(file(HIGH_REPLAY), &self.high_replay.spec().clone()).map_err(at(HIGH_REPLAY))?;
+        self.store = EpisodeStore::from_state_bytes(
+            &file(EPISODE_STORE),
+            self.shapes.obs_dim,
+            self.shapes.action_dim,
+            self.config.learner.episode_store_episodes,
+        )
+        .map_err(at(EPISODE_STORE))?;
+        let saved: LearnerState =
+            state::decode(&file(LEARNER), "learner state").map_err(at(LEARNER))?;
+        let (dim, cell_size) = (self.counts.dim(), self.counts.cell_size());
+        let cells_fit = saved.counts.cells.iter().all(|(cell, _)| cell.len() == dim);
+        if (saved.counts.dim, saved.counts.cell_size) != (dim, cell_size) || !cells_fit {
+            return Err(at(LEARNER)(AgentError::CorruptState(format!(
+                "visit counts over {} dimensions with cells of {}, expected {dim} and {cell_size}",
+                saved.counts.dim, saved.counts.cell_size
+            ))));
+        }
+        self.episodes = saved.episodes;
+        self.version = saved.version;
+        self.rate.record_env_steps(saved.env_steps);
+        self.rate.record_updates(saved.updates);
+        self.high_schedule = saved.high_schedule;
+        self.rng = saved.rng.restore();
+        self.counts = VisitCounts::new(dim, cell_size);
+        self.counts.merge(&saved.counts);
+        Ok(())
+    }
+}
+
+/// File names of the training state in a checkpoint folder (beside the networks of
+/// [`checkpoint_files`]).
+pub mod state_files {
+    /// The low level's TD3: networks, targets, optimisers, RNG, update count.
+    pub const LOW_TD3: &str = "low_td3.state";
+    /// The high level's TD3.
+    pub const HIGH_TD3: &str = "high_td3.state";
+    /// Encoders, decoder, dynamics and their optimisers.
+    pub const REPRESENTATION: &str = "representation.state";
+    /// RND's networks and the predictor's optimiser.
+    pub const RND: &str = "rnd.state";
+    /// The low-level replay buffer.
+    pub const LOW_REPLAY: &str = "low_replay.bin";
+    /// The high-level replay buffer.
+    pub const HIGH_REPLAY: &str = "high_replay.bin";
+    /// The representation's episode store.
+    pub const EPISODE_STORE: &str = "episode_store.state";
+    /// Counters, rate-limiter ledger, high-level schedule, RNG and visit counts.
+    pub const LEARNER: &str = "learner.state";
+}
+
 /// File names of the networks in a checkpoint folder.
 pub mod checkpoint_files {
     /// `pi_l`.
@@ -551,6 +697,8 @@ pub(crate) mod tests {
     use super::*;
     use csr_protocol::HighLevelDecision;
     use rand::Rng;
+    use rand::rngs::StdRng;
+    use std::collections::HashMap;
 
     const STEPS: usize = 60;
     const H: usize = 20;
@@ -682,5 +830,54 @@ pub(crate) mod tests {
         let shapes = trainer.shapes().clone();
         let plain = Trainer::new(&config, shapes).unwrap();
         assert_eq!(plain.high_replay.spec().extra_dim, 0);
+    }
+
+    #[test]
+    fn a_restored_trainer_goes_on_exactly_as_the_saved_one() {
+        // Every component trains within a few episodes: representation and RND every 2.
+        let (mut config, shapes) = small_run();
+        config.representation.update_every_episodes = 2;
+        config.representation.updates_per_round = 2;
+        config.representation.batch_size = 8;
+        config.exploration.rnd_update_every_episodes = 2;
+        config.exploration.rnd_updates_per_round = 2;
+        let mut saved = Trainer::new(&config, shapes.clone()).unwrap();
+        for id in 0..4 {
+            saved.ingest(&episode(id)).unwrap();
+            saved.train_round().unwrap();
+        }
+        let files: HashMap<&str, Vec<u8>> = saved.state_files().unwrap().into_iter().collect();
+        let mut restored = Trainer::restore(&config, shapes.clone(), |name| files[name].clone())
+            .unwrap()
+            .unwrap();
+        let counters = |t: &Trainer| (t.env_steps(), t.episodes(), t.version(), t.replay_sizes());
+        assert_eq!(counters(&restored), counters(&saved));
+        assert_eq!(counters(&saved).0, 4 * STEPS as u64);
+        for id in 4..8 {
+            saved.ingest(&episode(id)).unwrap();
+            restored.ingest(&episode(id)).unwrap();
+            let (a, b) = (
+                saved.train_round().unwrap(),
+                restored.train_round().unwrap(),
+            );
+            assert_eq!(a, b, "round after episode {id}");
+            assert!(a.low_updates > 0);
+        }
+        // Same weights and buffers (optimiser records are compared through the rounds above:
+        // their byte order follows a hash map).
+        assert!(saved.network_files().unwrap() == restored.network_files().unwrap());
+        assert!(
+            saved.low_replay == restored.low_replay && saved.high_replay == restored.high_replay
+        );
+
+        // Another trainer's state of other shapes is refused naming the file.
+        let (mut wide, mut wide_shapes) = small_run();
+        wide.td3.hidden = 32;
+        wide_shapes.obs_dim = 4;
+        let err = Trainer::restore(&wide, wide_shapes, |name| files[name].clone())
+            .unwrap()
+            .err()
+            .expect("refused");
+        assert_eq!(err.file, state_files::LOW_TD3, "{err}");
     }
 }

@@ -51,11 +51,12 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use csr_config::{RepresentationConfig, StabilitySampling};
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch};
-use crate::{AgentError, loss, subgoal_space, weights};
+use crate::{AgentError, loss, state, subgoal_space, weights};
 pub(crate) use encoder::{row_count, tensor};
 
 /// Anchors ranked by their InfoNCE loss to pick the priority set of eq. (9).
@@ -134,6 +135,16 @@ pub struct ReprLosses {
     pub stability: Option<f32>,
     /// `L_repr`, eq. (10), with its coefficients.
     pub total: f32,
+}
+
+/// What [`Representation::state_bytes`] saves.
+#[derive(Serialize, Deserialize)]
+struct RepresentationState {
+    encoders: Vec<u8>,
+    dynamics: Vec<u8>,
+    encoder_optim: Vec<u8>,
+    dynamics_optim: Vec<u8>,
+    updates: u64,
 }
 
 /// The state of the current update round.
@@ -502,16 +513,36 @@ impl Representation {
         ))
     }
 
-    /// Loads weights written by [`Representation::to_bytes`]; optimiser state is kept and the
-    /// loaded `phi_c` becomes `phi_{c,old}`.
-    pub fn load_bytes(&mut self, encoders: &[u8], dynamics: &[u8]) -> Result<(), AgentError> {
-        let mut new_encoders = self.encoders.valid();
-        weights::load_bytes(&mut new_encoders, encoders)?;
-        let mut new_dynamics = self.dynamics.valid();
-        weights::load_bytes(&mut new_dynamics, dynamics)?;
-        self.round.old_causal = new_encoders.causal.clone();
-        self.encoders = new_encoders.to_device(&self.device).train();
-        self.dynamics = new_dynamics.to_device(&self.device).train();
+    /// Everything [`Representation::load_state_bytes`] needs to go on training as this one
+    /// would: the weights, both optimisers' states and the update count. A checkpoint is taken
+    /// between update rounds, and each round begins by taking `phi_{c,old}` and the stability
+    /// sets anew, so they are not saved.
+    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        let (encoders, dynamics) = self.to_bytes()?;
+        state::encode(&RepresentationState {
+            encoders,
+            dynamics,
+            encoder_optim: state::optimizer_bytes(&self.encoder_optim)?,
+            dynamics_optim: state::optimizer_bytes(&self.dynamics_optim)?,
+            updates: self.updates,
+        })
+    }
+
+    /// Loads what [`Representation::state_bytes`] wrote, from a model of the same config and
+    /// shapes; the loaded `phi_c` becomes `phi_{c,old}`.
+    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        let saved: RepresentationState = state::decode(bytes, "representation state")?;
+        let mut encoders = self.encoders.valid();
+        weights::load_bytes(&mut encoders, &saved.encoders)?;
+        let mut dynamics = self.dynamics.valid();
+        weights::load_bytes(&mut dynamics, &saved.dynamics)?;
+        let fresh = || FusedAdam::default().init();
+        self.encoder_optim = state::load_optimizer(fresh(), &saved.encoder_optim)?;
+        self.dynamics_optim = state::load_optimizer(fresh(), &saved.dynamics_optim)?;
+        self.round.old_causal = encoders.causal.clone();
+        self.encoders = encoders.to_device(&self.device).train();
+        self.dynamics = dynamics.to_device(&self.device).train();
+        self.updates = saved.updates;
         Ok(())
     }
 

@@ -43,6 +43,45 @@ impl CsvWriter {
     }
 }
 
+/// Drops the rows of the CSV at `path` whose step is past `env_step` (a missing file is an
+/// empty one), by writing the rows kept to a temporary file and renaming it over the old one.
+/// Returns the largest `wall_seconds` kept (0 when none).
+pub(super) fn truncate_after(path: &Path, env_step: u64) -> io::Result<f64> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(0.0),
+        Err(e) => return Err(e),
+    };
+    let mut kept = String::with_capacity(text.len());
+    let mut wall = 0.0f64;
+    for line in text.lines() {
+        let mut fields = line.split(',');
+        let (Some(step), Some(seconds)) = (fields.next(), fields.next()) else {
+            continue;
+        };
+        if line == HEADER {
+            kept.push_str(line);
+            kept.push('\n');
+            continue;
+        }
+        let (Ok(step), Ok(seconds)) = (step.parse::<u64>(), seconds.parse::<f64>()) else {
+            // A torn last line of a killed run.
+            continue;
+        };
+        if step <= env_step {
+            wall = wall.max(seconds);
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    let partial = path.with_extension("csv.partial");
+    let mut file = File::create(&partial)?;
+    file.write_all(kept.as_bytes())?;
+    file.sync_all()?;
+    std::fs::rename(&partial, path)?;
+    Ok(wall)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -60,6 +99,30 @@ mod tests {
         assert_eq!(
             text,
             "env_step,wall_seconds,key,value\n1,0.500,charts/SPS,10\n2,0.500,charts/SPS,10\n"
+        );
+    }
+
+    #[test]
+    fn truncating_keeps_the_rows_up_to_the_step_and_drops_a_torn_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let text = format!(
+            "{HEADER}\n100,1.500,charts/SPS,10\n200,2.500,charts/SPS,11\n300,3.500,charts/SPS,12\n300,3.5"
+        );
+        std::fs::write(&path, text).unwrap();
+        assert_eq!(truncate_after(&path, 200).unwrap(), 2.5);
+        let mut csv = CsvWriter::open(&path).unwrap();
+        csv.row(201, 2.6, "charts/SPS", 13.0).unwrap();
+        csv.flush().unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            format!(
+                "{HEADER}\n100,1.500,charts/SPS,10\n200,2.500,charts/SPS,11\n201,2.600,charts/SPS,13\n"
+            )
+        );
+        assert_eq!(
+            truncate_after(&dir.path().join("none.csv"), 5).unwrap(),
+            0.0
         );
     }
 }

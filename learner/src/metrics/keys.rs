@@ -33,6 +33,10 @@ pub const VERSION_LAG_MAX: &str = "learner/version_lag_max";
 pub const UPDATES_OWED: &str = "learner/updates_owed";
 /// `learner/throttling`.
 pub const THROTTLING: &str = "learner/throttling";
+/// `learner/checkpoint_megabytes`.
+pub const CHECKPOINT_MEGABYTES: &str = "learner/checkpoint_megabytes";
+/// `learner/checkpoint_seconds`.
+pub const CHECKPOINT_SECONDS: &str = "learner/checkpoint_seconds";
 /// `replay/low_size`.
 pub const REPLAY_LOW_SIZE: &str = "replay/low_size";
 /// `replay/high_size`.

@@ -10,7 +10,9 @@
 //! Value   { string tag = 1; float simple_value = 2 }
 //! ```
 //!
-//! The first record of a file carries `file_version = "brain.Event:2"`.
+//! The first record of a file carries `file_version = "brain.Event:2"`. A resumed run's file
+//! then has `SessionLog session_log = 7` with `status = START (1)` at the step it resumes
+//! from: TensorBoard drops the events of earlier files past that step.
 
 use super::crc32c::masked_crc32c;
 use std::fs::{File, OpenOptions};
@@ -49,6 +51,7 @@ fn put_bytes(buf: &mut Vec<u8>, field: u32, bytes: &[u8]) {
 enum Payload<'a> {
     FileVersion(&'a str),
     Scalar { tag: &'a str, value: f32 },
+    SessionStart,
 }
 
 /// Encodes an `Event` message.
@@ -69,6 +72,13 @@ fn encode_event(wall_time: f64, step: i64, payload: Payload<'_>) -> Vec<u8> {
             let mut summary = Vec::with_capacity(summary_value.len() + 2);
             put_bytes(&mut summary, 1, &summary_value);
             put_bytes(&mut event, 5, &summary);
+        }
+        Payload::SessionStart => {
+            // SessionLog { SessionStatus status = 1 } with START = 1.
+            let mut session_log = Vec::with_capacity(2);
+            put_key(&mut session_log, 1, WIRE_VARINT);
+            put_varint(&mut session_log, 1);
+            put_bytes(&mut event, 7, &session_log);
         }
     }
     event
@@ -142,6 +152,12 @@ impl EventWriter {
         self.record(&event)
     }
 
+    /// Appends a `SessionLog START` at `step`: the run goes on from there (a resume).
+    pub(super) fn session_start(&mut self, step: u64) -> io::Result<()> {
+        let step = i64::try_from(step).unwrap_or(i64::MAX);
+        self.record(&encode_event(unix_seconds(), step, Payload::SessionStart))
+    }
+
     /// Writes the buffered records to the file.
     pub(super) fn flush(&mut self) -> io::Result<()> {
         self.out.flush()
@@ -171,6 +187,8 @@ pub(super) mod reader {
         pub file_version: Option<String>,
         /// `(tag, simple_value)` of each summary value.
         pub values: Vec<(String, f32)>,
+        /// `SessionLog.status`, when the event is one.
+        pub session_status: Option<u64>,
     }
 
     fn varint(buf: &mut &[u8]) -> u64 {
@@ -247,6 +265,14 @@ pub(super) mod reader {
                         event.values.push((tag, simple));
                     }
                 }
+                (7, Field::Bytes(log)) => {
+                    for (number, field) in fields(log) {
+                        let (1, Field::Varint(status)) = (number, field) else {
+                            panic!("unexpected SessionLog field {number}");
+                        };
+                        event.session_status = Some(status);
+                    }
+                }
                 (number, _) => panic!("unexpected Event field {number}"),
             }
         }
@@ -306,10 +332,14 @@ mod tests {
         writer
             .scalar("losses/low_qf1_loss", 1 << 40, -0.25)
             .unwrap();
+        writer.session_start(500).unwrap();
         writer.flush().unwrap();
 
         let events = read_events(writer.path());
-        assert_eq!(events.len(), 3);
+        assert_eq!(events.len(), 4);
+        assert_eq!(events[0].session_status, None);
+        assert_eq!((events[3].step, events[3].session_status), (500, Some(1)));
+        assert!(events[3].values.is_empty());
         assert_eq!(events[0].file_version.as_deref(), Some("brain.Event:2"));
         assert!(events[0].values.is_empty());
         assert!(events[0].wall_time > 1.6e9);
