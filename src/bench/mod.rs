@@ -4,6 +4,7 @@ use clap::Subcommand;
 
 use crate::CliError;
 
+mod checkpoint;
 mod env;
 mod learner;
 mod transport;
@@ -17,6 +18,8 @@ pub enum BenchCommand {
     Transport(transport::TransportBenchArgs),
     /// TD3 updates per second (burn backends vs PyTorch) and policy inference latency.
     Learner(learner::LearnerBenchArgs),
+    /// Size, write and read time of a full checkpoint with the replay buffers full.
+    Checkpoint(checkpoint::CheckpointBenchArgs),
 }
 
 /// Runs one benchmark.
@@ -25,5 +28,6 @@ pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
         BenchCommand::Env(args) => env::run(args),
         BenchCommand::Transport(args) => transport::run(args),
         BenchCommand::Learner(args) => learner::run(args),
+        BenchCommand::Checkpoint(args) => checkpoint::run(args),
     }
 }
