@@ -69,7 +69,7 @@ pub fn run(args: CheckpointBenchArgs) -> Result<(), CliError> {
             Some((e.file_name().into_string().ok()?, e.metadata().ok()?.len()))
         })
         .collect();
-    sizes.sort_by(|a, b| b.1.cmp(&a.1));
+    sizes.sort_by_key(|entry| std::cmp::Reverse(entry.1));
     let reading = Instant::now();
     let resumed = checkpoint::resume(&dir).context("reading the checkpoint back");
     let read_seconds = reading.elapsed().as_secs_f64();
