@@ -936,3 +936,75 @@ fn a_learner_killed_after_a_checkpoint_resumes_with_one_series_of_metrics() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn actors_keep_their_networks_through_a_learner_restart_and_rejoin_the_resumed_one() {
+    let setup = LearnerSetup::new("rejoin");
+    let LearnerSetup {
+        dir,
+        run_dir,
+        endpoint,
+        run_id,
+        ..
+    } = &setup;
+    let mut learner = setup.spawn_learner(&["--set", "learner.checkpoint_every_steps=1000"]);
+    let mut actors = [setup.spawn_actor("a"), setup.spawn_actor("b")];
+    wait_for(
+        "a checkpoint past the warm-up",
+        Duration::from_secs(180),
+        || checkpoint_steps(run_dir).is_some_and(|steps| steps >= 2000),
+    );
+    learner.kill().unwrap();
+    learner.wait().unwrap();
+    let actor_log = |id: &str| log_text(&dir.join(format!("{id}.log")));
+    wait_for("both actors to notice", Duration::from_secs(60), || {
+        ["a", "b"]
+            .iter()
+            .all(|id| actor_log(id).contains("lost the learner"))
+    });
+    // The actors are still there, waiting.
+    for actor in &mut actors {
+        assert!(actor.try_wait().unwrap().is_none(), "an actor exited");
+    }
+
+    let saved = checkpoint_steps(run_dir).unwrap();
+    let total = saved + 2000;
+    let resumed_log = dir.join("resumed.log");
+    let mut resumed = spawn(
+        &[
+            "learner",
+            "--resume",
+            run_dir.to_str().unwrap(),
+            "--listen",
+            endpoint,
+            "--run-id",
+            run_id,
+            "--steps",
+            &total.to_string(),
+        ],
+        &resumed_log,
+    );
+    let status = exit_within(&mut resumed, Duration::from_secs(240), &resumed_log);
+    assert!(status.success(), "{}", log_text(&resumed_log));
+    assert!(checkpoint_steps(run_dir).unwrap() >= total);
+    for (id, actor) in ["a", "b"].iter().zip(&mut actors) {
+        assert!(
+            actor_log(id).contains("joined it again"),
+            "{id}: {}",
+            actor_log(id)
+        );
+        // Both took part: the resumed learner recorded their steps.
+        assert!(
+            metrics(run_dir)
+                .iter()
+                .any(|r| r.1 == format!("actor/{id}/env_steps") && r.0 > saved),
+            "no steps of {id} after the resume"
+        );
+        let status = exit_within(
+            actor,
+            Duration::from_secs(30),
+            &dir.join(format!("{id}.log")),
+        );
+        assert!(status.success(), "{id}: {}", actor_log(id));
+    }
+}

@@ -7,8 +7,9 @@ use std::time::{Duration, Instant};
 
 use csr_config::Config;
 use csr_protocol::{
-    ActorStats, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult,
-    Hello, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo, Subscriber,
+    ActorStats, Bundle, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest,
+    EvalResult, Hello, LearnerWatcher, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo,
+    Subscriber,
 };
 use csr_tasks::Task;
 use rand::rngs::StdRng;
@@ -51,12 +52,16 @@ struct Channels {
     eval_requests: Subscriber<EvalRequest>,
     control: Subscriber<Control>,
     bundles: BundleReceiver,
+    learner: LearnerWatcher,
 }
 
 /// Counters of one actor's life.
 struct Counters {
     env_steps: u64,
     episodes: u64,
+    /// Training env steps taken since this actor (re)joined the learner it has now: what the
+    /// learner's credit counts.
+    joined_steps: u64,
     allowed_env_steps: u64,
     throttled: Duration,
     started: Instant,
@@ -81,7 +86,8 @@ impl Counters {
                 / self.started.elapsed().as_secs_f64().max(1e-9))
                 as f32,
             policy_version: policies.version(),
-            version_lag: bundles.version() - policies.version(),
+            // A restarted learner's bundles may carry a lower version than the networks held.
+            version_lag: bundles.version().saturating_sub(policies.version()),
             throttled_seconds: self.throttled.as_secs_f64(),
             rejected_messages: node.rejections().total() + self.refused_bundles,
         }
@@ -119,11 +125,12 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
     let node = Node::new(session, keys.clone(), codec, shapes.clone());
     let _alive = runtime.block_on(node.declare_alive(&options.actor_id))?;
 
-    let instance: u64 = rand::rng().random();
-    let hello = Hello {
+    // A new instance for every (re)join: the learner's credit and its duplicate checks are per
+    // instance, so a learner that comes back sees a fresh actor.
+    let mut hello = Hello {
         protocol_version: PROTOCOL_VERSION,
         actor_id: options.actor_id.clone(),
-        instance,
+        instance: rand::rng().random(),
         shapes,
         host: std::env::var("HOSTNAME").unwrap_or_default(),
         pid: std::process::id(),
@@ -138,6 +145,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             stats: node.publisher(keys.stats(id)?).await?,
             eval_results: node.publisher(keys.eval_result(id)?).await?,
             credit: node.subscribe_latest(keys.credit(id)?).await?,
+            learner: node.watch_learner().await?,
             eval_requests: node.subscribe(keys.eval_request()).await?,
             control: node.subscribe(keys.control()).await?,
             bundles,
@@ -151,6 +159,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
     let mut counters = Counters {
         env_steps: 0,
         episodes: 0,
+        joined_steps: 0,
         allowed_env_steps: 0,
         throttled: Duration::ZERO,
         started: Instant::now(),
@@ -164,6 +173,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             )
     };
 
+    let mut learner_lost = false;
     'episodes: loop {
         if stopping(&channels) {
             break;
@@ -174,22 +184,38 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         // for it, at the end of a run before it stops.
         let mut last_stats = Instant::now();
         loop {
-            if let Some(bundle) = channels.bundles.try_newer()? {
-                // A bundle that does not load or probes non-finite is refused: the actor goes
-                // on with the networks it has.
-                match Policies::from_bundle(&config, &bundle) {
-                    Ok(newer) => policies = newer,
-                    Err(err) => {
-                        counters.refused_bundles += 1;
-                        tracing::warn!(
-                            actor = %id,
-                            version = bundle.version,
-                            %err,
-                            "refused a bundle; keeping version {}",
-                            policies.version()
-                        );
-                    }
+            match channels.learner.try_recv()? {
+                Some(false) => {
+                    learner_lost = true;
+                    tracing::warn!(
+                        actor = %id,
+                        version = policies.version(),
+                        "lost the learner; keeping the networks it has and waiting for a \
+                         learner to come back"
+                    );
                 }
+                Some(true) if learner_lost => {
+                    // A learner is back (restarted, resumed, or out of a pause): hello again,
+                    // as a new instance, and start over on its credit.
+                    learner_lost = false;
+                    hello.instance = rand::rng().random();
+                    let bundle =
+                        runtime.block_on(node.fetch_latest_bundle(&hello, options.join_timeout))?;
+                    tracing::info!(
+                        actor = %id,
+                        version = bundle.version,
+                        "a learner is back; joined it again"
+                    );
+                    if let Some(bundle) = channels.bundles.offer(bundle) {
+                        take_bundle(&config, &bundle, &mut policies, &mut counters, id);
+                    }
+                    counters.joined_steps = 0;
+                    counters.allowed_env_steps = 0;
+                }
+                _ => {}
+            }
+            if let Some(bundle) = channels.bundles.try_newer()? {
+                take_bundle(&config, &bundle, &mut policies, &mut counters, id);
             }
             while let Some(request) = channels.eval_requests.try_recv()? {
                 let result = evaluate(
@@ -203,11 +229,11 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                 )?;
                 runtime.block_on(channels.eval_results.put(&result))?;
             }
-            if counters.env_steps < counters.allowed_env_steps {
+            if counters.joined_steps < counters.allowed_env_steps {
                 break;
             }
             if let Some(credit) = channels.credit.try_recv()?
-                && credit.instance == instance
+                && credit.instance == hello.instance
             {
                 // Round again: a bundle sent with the credit is taken up first.
                 counters.allowed_env_steps = credit.allowed_env_steps;
@@ -256,6 +282,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             return Err(err.into());
         }
         counters.env_steps += outcome.steps as u64;
+        counters.joined_steps += outcome.steps as u64;
         counters.episodes += 1;
         let stats = counters.stats(id, &policies, &channels.bundles, &node);
         runtime.block_on(channels.stats.put(&stats))?;
@@ -266,6 +293,30 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         episodes: counters.episodes,
         throttled_seconds: counters.throttled.as_secs_f64(),
     })
+}
+
+/// Replaces `policies` by the networks of `bundle`; a bundle that does not load or probes
+/// non-finite is refused (counted, logged) and the actor goes on with the networks it has.
+fn take_bundle(
+    config: &Config,
+    bundle: &Bundle,
+    policies: &mut Policies,
+    counters: &mut Counters,
+    id: &str,
+) {
+    match Policies::from_bundle(config, bundle) {
+        Ok(newer) => *policies = newer,
+        Err(err) => {
+            counters.refused_bundles += 1;
+            tracing::warn!(
+                actor = %id,
+                version = bundle.version,
+                %err,
+                "refused a bundle; keeping version {}",
+                policies.version()
+            );
+        }
+    }
 }
 
 /// The base of an actor's episode seeds: the run seed mixed with the actor id (FNV-1a), so

@@ -40,6 +40,7 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
     let rnd = Rnd::new(&config.exploration, shapes.subgoal_dim, backend, 4);
     Bundle {
         version,
+        learner_instance: 1,
         low_actor: low.actor_bytes().unwrap(),
         high_actor: high.actor_bytes().unwrap(),
         causal_encoder: representation.causal_encoder_bytes().unwrap(),

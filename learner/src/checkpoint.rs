@@ -292,6 +292,8 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
     let read = |name: &str| read_checked(&dir, &state, name);
     Ok(Bundle {
         version: state.version,
+        // Evaluation runs one bundle; no actor compares it with another.
+        learner_instance: 0,
         shapes,
         low_actor: read(files::LOW_ACTOR)?,
         high_actor: read(files::HIGH_ACTOR)?,

@@ -111,6 +111,8 @@ struct Channels {
     stats: Subscriber<ActorStats>,
     eval_results: Subscriber<EvalResult>,
     alive: AliveWatcher,
+    /// The learner's own liveliness token, which actors watch.
+    _learner_alive: zenoh::liveliness::LivelinessToken,
     eval_requests: Publisher<EvalRequest>,
     control: Publisher<Control>,
     credits: HashMap<String, Publisher<Credit>>,
@@ -204,6 +206,7 @@ impl<'a> Learner<'a> {
                 stats: node.subscribe(keys.stats_all()).await?,
                 eval_results: node.subscribe(keys.eval_result_all()).await?,
                 alive: node.watch_alive().await?,
+                _learner_alive: node.declare_learner_alive().await?,
                 eval_requests: node.publisher(keys.eval_request()).await?,
                 control: node.publisher(keys.control()).await?,
                 credits: HashMap::new(),

@@ -134,6 +134,9 @@ pub struct Trainer {
     observes_xy: bool,
     episodes: u64,
     version: u64,
+    /// Drawn when the trainer is built (a restored one draws a new one): the bundles'
+    /// `learner_instance`.
+    instance: u64,
 }
 
 impl Trainer {
@@ -235,6 +238,7 @@ impl Trainer {
             rng: TrainingRng::seed_from_u64(seed + 4),
             episodes: 0,
             version: 0,
+            instance: rand::random(),
             shapes,
             config: config.clone(),
         })
@@ -480,6 +484,7 @@ impl Trainer {
     pub fn bundle(&self) -> Result<Bundle, AgentError> {
         Ok(Bundle {
             version: self.version,
+            learner_instance: self.instance,
             shapes: self.shapes.clone(),
             low_actor: self.low.actor_bytes()?,
             high_actor: self.high.actor_bytes()?,

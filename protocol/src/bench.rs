@@ -297,6 +297,7 @@ pub fn sample_bundle(shapes: &Shapes) -> Bundle {
     let (obs, sub) = (shapes.obs_dim, shapes.subgoal_dim);
     Bundle {
         version: 0,
+        learner_instance: 1,
         shapes: shapes.clone(),
         low_actor: mlp(&[obs + sub, 300, 300, shapes.action_dim]),
         high_actor: mlp(&[obs + shapes.goal_dim, 300, 300, sub]),

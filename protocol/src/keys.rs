@@ -90,6 +90,11 @@ impl Keys {
         self.per_actor("alive/actor", actor_id)
     }
 
+    /// `csr/<run>/alive/learner`: the learner's liveliness token.
+    pub fn learner_alive(&self) -> String {
+        format!("{}/alive/learner", self.prefix)
+    }
+
     /// `csr/<run>/alive/actor/*`: every actor's liveliness token.
     pub fn alive_all(&self) -> String {
         self.all("alive/actor")

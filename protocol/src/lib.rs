@@ -63,8 +63,9 @@ pub use message::{
 pub use run_info::{RunInfo, fetch_run_info};
 pub use session::{RunAddress, free_loopback_endpoint, open, parse_endpoint, peer_config};
 pub use transport::{
-    AliveWatcher, BundleReceiver, BundleServer, Node, Presence, Publisher, Subscriber,
+    AliveWatcher, BundleReceiver, BundleServer, LearnerWatcher, Node, Presence, Publisher,
+    Subscriber,
 };
 
 /// Version of the wire protocol; bump it on any change to the header or a message type.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;

@@ -311,6 +311,10 @@ pub struct CountSnapshot {
 pub struct Bundle {
     /// Policy version, increasing by one per update; stamped on the chunks it produces.
     pub version: u64,
+    /// A number the learner process draws when it starts: a bundle of another instance (a
+    /// restarted or resumed learner) replaces an actor's networks even when its version is
+    /// lower than theirs.
+    pub learner_instance: u64,
     /// The learner's shapes; actors refuse a bundle whose shapes differ from theirs.
     pub shapes: Shapes,
     /// Low-level actor `pi_l` (burnpack bytes).

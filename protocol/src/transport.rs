@@ -171,6 +171,31 @@ impl Node {
             .map_err(ProtocolError::zenoh("declare liveliness token"))
     }
 
+    /// Learner side: declares the learner's liveliness token, which actors watch to notice a
+    /// learner that is gone and one that is back. Keep it for the learner's lifetime.
+    pub async fn declare_learner_alive(&self) -> Result<LivelinessToken, ProtocolError> {
+        self.session
+            .liveliness()
+            .declare_token(self.keys.learner_alive())
+            .await
+            .map_err(ProtocolError::zenoh(
+                "declare the learner's liveliness token",
+            ))
+    }
+
+    /// Actor side: watches the learner's liveliness token (a learner already up is reported
+    /// first).
+    pub async fn watch_learner(&self) -> Result<LearnerWatcher, ProtocolError> {
+        let inner = self
+            .session
+            .liveliness()
+            .declare_subscriber(self.keys.learner_alive())
+            .history(true)
+            .await
+            .map_err(ProtocolError::zenoh("watch the learner's liveliness"))?;
+        Ok(LearnerWatcher { inner })
+    }
+
     /// Watches the actors' liveliness tokens; actors already alive are reported first.
     pub async fn watch_alive(&self) -> Result<AliveWatcher, ProtocolError> {
         let inner = self
@@ -262,6 +287,7 @@ impl Node {
         let receiver = BundleReceiver {
             updates,
             version: first.version,
+            learner_instance: first.learner_instance,
         };
         Ok((receiver, first))
     }
@@ -430,6 +456,7 @@ impl BundleServer {
 pub struct BundleReceiver {
     updates: Subscriber<Bundle>,
     version: u64,
+    learner_instance: u64,
 }
 
 impl BundleReceiver {
@@ -438,8 +465,20 @@ impl BundleReceiver {
         self.version
     }
 
+    /// The learner instance of the newest bundle handed out so far.
+    pub fn learner_instance(&self) -> u64 {
+        self.learner_instance
+    }
+
+    /// Takes `bundle` (fetched by a new hello, [`Node::fetch_latest_bundle`]) as the newest
+    /// one if it is newer than the last one handed out; returns it if so.
+    pub fn offer(&mut self, bundle: Bundle) -> Option<Bundle> {
+        self.take_if_newer(bundle)
+    }
+
     /// A bundle newer than the last one handed out, if one has arrived (call between
-    /// episodes).
+    /// episodes). Newer: a higher version from the same learner instance, or any version
+    /// from another one (a restarted learner).
     pub fn try_newer(&mut self) -> Result<Option<Bundle>, ProtocolError> {
         while let Some(bundle) = self.updates.try_recv()? {
             if let Some(bundle) = self.take_if_newer(bundle) {
@@ -460,10 +499,34 @@ impl BundleReceiver {
     }
 
     fn take_if_newer(&mut self, bundle: Bundle) -> Option<Bundle> {
-        (bundle.version > self.version).then(|| {
+        let newer =
+            bundle.learner_instance != self.learner_instance || bundle.version > self.version;
+        newer.then(|| {
             self.version = bundle.version;
+            self.learner_instance = bundle.learner_instance;
             bundle
         })
+    }
+}
+
+/// The actor's view of the learner's liveliness token (see [`Node::watch_learner`]).
+pub struct LearnerWatcher {
+    inner: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+}
+
+impl LearnerWatcher {
+    /// The latest change since the last call, if any: `Some(true)` when the learner's token
+    /// (re)appeared, `Some(false)` when it went away.
+    pub fn try_recv(&self) -> Result<Option<bool>, ProtocolError> {
+        let mut latest = None;
+        while let Some(sample) = self
+            .inner
+            .try_recv()
+            .map_err(|_| ProtocolError::Closed("learner liveliness subscriber"))?
+        {
+            latest = Some(sample.kind() == SampleKind::Put);
+        }
+        Ok(latest)
     }
 }
 

@@ -99,7 +99,8 @@ fn another_protocol_version_is_refused() {
             if found == PROTOCOL_VERSION + 1 && expected == PROTOCOL_VERSION),
         "{err}"
     );
-    assert!(err.to_string().contains("protocol version 2"), "{err}");
+    let named = format!("protocol version {}", PROTOCOL_VERSION + 1);
+    assert!(err.to_string().contains(&named), "{err}");
 }
 
 #[test]
