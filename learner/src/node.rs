@@ -422,6 +422,11 @@ impl<'a> Learner<'a> {
 
     /// The intake rules of [`crate::intake`]; an admitted chunk is counted to its actor.
     fn admit_chunk(&mut self, chunk: &EpisodeChunk) -> Result<(), Refusal> {
+        if !self.actors.contains_key(&chunk.actor_id) {
+            // Its hello may have come in since this round's admissions: an actor publishes
+            // as soon as its hello is answered.
+            self.admit_actors();
+        }
         let Some(actor) = self.actors.get_mut(&chunk.actor_id) else {
             return Err(Refusal {
                 reason: RejectReason::Unannounced,

@@ -7,6 +7,7 @@ use crate::CliError;
 mod checkpoint;
 mod env;
 mod learner;
+mod load;
 mod transport;
 
 /// Which benchmark to run.
@@ -20,6 +21,8 @@ pub enum BenchCommand {
     Learner(learner::LearnerBenchArgs),
     /// Size, write and read time of a full checkpoint with the replay buffers full.
     Checkpoint(checkpoint::CheckpointBenchArgs),
+    /// Many synthetic actors against one learner: episodes sent, received, refused, lost.
+    Load(load::LoadBenchArgs),
 }
 
 /// Runs one benchmark.
@@ -29,5 +32,6 @@ pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
         BenchCommand::Transport(args) => transport::run(args),
         BenchCommand::Learner(args) => learner::run(args),
         BenchCommand::Checkpoint(args) => checkpoint::run(args),
+        BenchCommand::Load(args) => load::run(args),
     }
 }
