@@ -214,7 +214,7 @@ fn peak_rss_kb(pid: u32) -> Option<u64> {
 fn last_metric(run_dir: &std::path::Path, key: &str) -> Option<f64> {
     let text = std::fs::read_to_string(run_dir.join("metrics.csv")).ok()?;
     text.lines()
+        .rev()
         .filter(|line| line.split(',').nth(2) == Some(key))
-        .filter_map(|line| line.split(',').nth(3)?.parse().ok())
-        .last()
+        .find_map(|line| line.split(',').nth(3)?.parse().ok())
 }
