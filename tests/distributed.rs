@@ -829,14 +829,15 @@ fn a_learner_killed_after_a_checkpoint_resumes_with_one_series_of_metrics() {
         Duration::from_secs(180),
         || checkpoint_steps(run_dir).is_some_and(|steps| steps >= 2000),
     );
-    // Let the run go past its checkpoint, so that rows exist which the resume must drop.
-    let saved = checkpoint_steps(run_dir).unwrap();
+    // Let the run go past its latest checkpoint, so that rows exist which the resume must
+    // drop (a checkpoint taken meanwhile only moves the mark).
     wait_for(
         "metrics past the checkpoint",
         Duration::from_secs(120),
         || {
-            let rows = metrics(run_dir);
-            rows.iter().any(|r| r.0 > saved + 300) && checkpoint_steps(run_dir) == Some(saved)
+            let saved = checkpoint_steps(run_dir).unwrap();
+            metrics(run_dir).iter().any(|r| r.0 > saved + 100)
+                && checkpoint_steps(run_dir) == Some(saved)
         },
     );
     // SIGKILL: no final checkpoint, the metrics file ends wherever it was.
