@@ -775,7 +775,14 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
     wait_for("the actor to train again", Duration::from_secs(120), || {
         steps() >= before + 1000.0
     });
-    assert!(log_text(log).contains("actor back"), "{}", log_text(log));
+    // Either the learner took the same instance back, or the actor (which saw the learner's
+    // token go too) joined again as a new one; whichever came first, it trains.
+    let actor_log = log_text(&setup.dir.join("sleeper.log"));
+    assert!(
+        log_text(log).contains("actor back") || actor_log.contains("joined it again"),
+        "{}\n{actor_log}",
+        log_text(log)
+    );
 }
 
 #[test]
