@@ -354,18 +354,8 @@ pub fn resume(run_dir: &Path) -> Result<(Trainer, CheckpointState), CheckpointEr
     let dir = checkpoint_dir(run_dir);
     let state = read_resumable_state(&dir)?;
     let config = load_config(&dir)?;
-    let names = [
-        state_files::LOW_TD3,
-        state_files::HIGH_TD3,
-        state_files::REPRESENTATION,
-        state_files::RND,
-        state_files::LOW_REPLAY,
-        state_files::HIGH_REPLAY,
-        state_files::EPISODE_STORE,
-        state_files::LEARNER,
-    ];
     let mut contents = BTreeMap::new();
-    for name in names {
+    for name in state_files::ALL {
         contents.insert(name, read_checked(&dir, &state, name)?);
     }
     let shapes = crate::node::run_shapes(&config).map_err(|e| CheckpointError::Invalid {

@@ -673,6 +673,17 @@ pub mod state_files {
     pub const EPISODE_STORE: &str = "episode_store.state";
     /// Counters, rate-limiter ledger, high-level schedule, RNG and visit counts.
     pub const LEARNER: &str = "learner.state";
+    /// Every file above, in the order [`super::Trainer::state_files`] writes them.
+    pub const ALL: [&str; 8] = [
+        LOW_TD3,
+        HIGH_TD3,
+        REPRESENTATION,
+        RND,
+        LOW_REPLAY,
+        HIGH_REPLAY,
+        EPISODE_STORE,
+        LEARNER,
+    ];
 }
 
 /// File names of the networks in a checkpoint folder.
@@ -852,6 +863,8 @@ pub(crate) mod tests {
             saved.train_round().unwrap();
         }
         let files: HashMap<&str, Vec<u8>> = saved.state_files().unwrap().into_iter().collect();
+        let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
+        assert_eq!(names, state_files::ALL, "one list of state files");
         let mut restored = Trainer::restore(&config, shapes.clone(), |name| files[name].clone())
             .unwrap()
             .unwrap();
