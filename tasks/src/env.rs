@@ -173,6 +173,21 @@ impl Task {
                 *v += noise * rng.sample::<f64, _>(StandardNormal);
             }
         }
+        self.restart(seed)
+    }
+
+    /// Starts an episode with the robot at rest in its default pose but moved to `(x, y)`, no
+    /// reset noise (the placement `csr plot subgoals` maps through `phi_c`). The goal is kept.
+    /// Only meaningful for robots whose first two `qpos` entries are their x and y (the maze
+    /// tasks); nothing checks that `(x, y)` is free of walls.
+    pub fn place_robot(&mut self, [x, y]: [f64; 2]) -> Vec<f32> {
+        self.data.reset();
+        self.data.qpos_mut()[..2].copy_from_slice(&[x, y]);
+        self.restart(0)
+    }
+
+    /// The end of every reset: kinematics, distractors, counters, the first observation.
+    fn restart(&mut self, seed: u64) -> Vec<f32> {
         self.data.forward();
         self.distractors.reseed(seed);
         self.t = 0;

@@ -165,17 +165,26 @@ impl Maze {
     /// Whether a 4-connected path of non-wall cells leads from `from` to `to`, treating the
     /// cells in `blocked` as walls too (e.g. the cell a movable block occupies).
     pub fn path_exists(&self, from: CellIndex, to: CellIndex, blocked: &[CellIndex]) -> bool {
+        self.distances_from(from, blocked)[to.0][to.1].is_some()
+    }
+
+    /// Per cell (`[row][column]`), the number of steps of the shortest 4-connected path of
+    /// non-wall cells from `from`, with the cells in `blocked` as walls too; `None` where no
+    /// path leads (walls, blocked cells, and everything when `from` itself is closed).
+    pub fn distances_from(
+        &self,
+        from: CellIndex,
+        blocked: &[CellIndex],
+    ) -> Vec<Vec<Option<usize>>> {
         let open = |c: CellIndex| self.cell(c) != Cell::Wall && !blocked.contains(&c);
-        if !open(from) || !open(to) {
-            return false;
+        let mut distance = vec![vec![None; self.ncols()]; self.nrows()];
+        if !open(from) {
+            return distance;
         }
-        let mut seen = vec![vec![false; self.ncols()]; self.nrows()];
         let mut queue = VecDeque::from([from]);
-        seen[from.0][from.1] = true;
+        distance[from.0][from.1] = Some(0);
         while let Some((i, j)) = queue.pop_front() {
-            if (i, j) == to {
-                return true;
-            }
+            let next = distance[i][j].map(|d| d + 1);
             let neighbours = [
                 (i.wrapping_sub(1), j),
                 (i + 1, j),
@@ -183,13 +192,17 @@ impl Maze {
                 (i, j + 1),
             ];
             for (ni, nj) in neighbours {
-                if ni < self.nrows() && nj < self.ncols() && !seen[ni][nj] && open((ni, nj)) {
-                    seen[ni][nj] = true;
+                if ni < self.nrows()
+                    && nj < self.ncols()
+                    && distance[ni][nj].is_none()
+                    && open((ni, nj))
+                {
+                    distance[ni][nj] = next;
                     queue.push_back((ni, nj));
                 }
             }
         }
-        false
+        distance
     }
 
     /// Appends the floor and one box geom per wall cell to an MJCF `<worldbody>`.
@@ -243,6 +256,17 @@ mod tests {
             !m.path_exists(m.start(), goal, &[(2, 3)]),
             "the U's only corridor blocked"
         );
+        let distances = m.distances_from(m.start(), &[]);
+        assert_eq!(
+            distances[goal.0][goal.1],
+            Some(6),
+            "along the U, not across its bar"
+        );
+        assert_eq!(distances[1][3], Some(2));
+        assert_eq!(distances[2][2], None, "a wall");
+        let closed = m.distances_from(m.start(), &[(1, 2)]);
+        assert_eq!(closed[goal.0][goal.1], None);
+        assert_eq!(closed[1][1], Some(0));
     }
 
     #[test]

@@ -89,6 +89,24 @@ fn ant_tasks_follow_the_robot_facts() {
 }
 
 #[test]
+fn a_placed_robot_rests_in_its_default_pose_at_the_given_xy() {
+    for name in ["antmaze-u", "pointmaze-u"] {
+        let mut t = task(name);
+        let noisy = t.reset(5);
+        let placed = t.place_robot([8.0, 4.0]);
+        assert_eq!(&placed[..2], &[8.0, 4.0], "{name}");
+        assert_eq!(&t.achieved_goal()[..], &[8.0, 4.0], "{name}");
+        assert!(t.qvel().iter().all(|&v| v == 0.0), "{name}: at rest");
+        // The rest of the pose is the model's default, not the noisy reset's.
+        let again = t.place_robot([8.0, 4.0]);
+        assert_eq!(placed, again, "{name}: no noise");
+        assert_ne!(&noisy[2..], &placed[2..], "{name}");
+        let step = t.step(&vec![0.0; t.spec().action_dim]).unwrap();
+        assert!(!step.truncated, "{name}: a fresh episode");
+    }
+}
+
+#[test]
 fn same_seed_same_trajectory_different_seed_differs() {
     for name in TaskName::ALL {
         let mut a = Task::new(name, TaskOptions::default()).unwrap();
