@@ -389,6 +389,12 @@ pub struct LearnerConfig {
     pub eval_episodes: usize,
     /// Write a checkpoint every this many environment steps (and always on a clean stop).
     pub checkpoint_every_steps: u64,
+    /// Also write one when this many minutes have passed since the last (0: by steps only), so
+    /// that a slow run loses at most this much to a crash.
+    pub checkpoint_every_minutes: f64,
+    /// Keep the config and networks of every periodic checkpoint (a few MB each, no training
+    /// state) in `snapshots/<env steps>/`, for evaluating and plotting the run's course.
+    pub keep_network_snapshots: bool,
     /// Episodes kept in the store the representation samples from (L_nce, L_stb need episodes).
     pub episode_store_episodes: usize,
 }
@@ -402,6 +408,8 @@ impl Default for LearnerConfig {
             eval_every_steps: 50_000,
             eval_episodes: 10,
             checkpoint_every_steps: 100_000,
+            checkpoint_every_minutes: 30.0,
+            keep_network_snapshots: true,
             episode_store_episodes: 2_000,
         }
     }

@@ -178,6 +178,10 @@ impl Config {
         at_least_one("learner.eval_every_steps", l.eval_every_steps)?;
         at_least_one("learner.eval_episodes", l.eval_episodes as u64)?;
         at_least_one("learner.checkpoint_every_steps", l.checkpoint_every_steps)?;
+        non_negative(
+            "learner.checkpoint_every_minutes",
+            l.checkpoint_every_minutes,
+        )?;
         at_least_one(
             "learner.episode_store_episodes",
             l.episode_store_episodes as u64,

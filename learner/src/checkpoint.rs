@@ -9,6 +9,11 @@
 //! the old one is renamed aside to `checkpoint.previous/`, the new one renamed in, and only then
 //! the old one deleted: a complete checkpoint exists at every instant, and a reader that finds
 //! no `checkpoint/` (a crash between the two renames) takes `checkpoint.previous/`.
+//!
+//! The learner serialises a checkpoint on its update thread ([`Contents::of`]) and writes it on
+//! another ([`Writer`]). With `learner.keep_network_snapshots` each periodic checkpoint's config
+//! and networks (a few MB, no training state) are also kept in `snapshots/<env steps>/`, for
+//! `csr eval` and `csr plot subgoals` over the course of a run.
 
 use std::collections::BTreeMap;
 use std::io;
@@ -20,6 +25,9 @@ use csr_protocol::{Bundle, CountSnapshot, Shapes};
 use serde::{Deserialize, Serialize};
 
 use crate::trainer::{Trainer, checkpoint_files as files, state_files};
+
+mod writer;
+pub use writer::Writer;
 
 /// The checkpoint format this build writes and resumes from. Format 1 (no `format` key, no
 /// training state) still loads for evaluation.
@@ -35,6 +43,9 @@ pub const STATE_FILE: &str = "state.toml";
 pub const PARTIAL_DIR: &str = "checkpoint.partial";
 /// Where the current checkpoint waits while the new one is renamed in.
 pub const PREVIOUS_DIR: &str = "checkpoint.previous";
+/// Where the networks of every periodic checkpoint are kept, one folder per env step
+/// (`learner.keep_network_snapshots`).
+pub const SNAPSHOTS_DIR: &str = "snapshots";
 
 /// The steps of [`save`], in order; a crash can happen after any of them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -137,60 +148,90 @@ pub fn checkpoint_dir(run_or_checkpoint: &Path) -> PathBuf {
     }
 }
 
+/// A checkpoint serialised in memory, every file with its checksum: taken on the thread that
+/// trains (a consistent state), written anywhere else ([`write`], [`Writer`]).
+#[derive(Debug, Clone)]
+pub struct Contents {
+    /// `(file name, bytes)`: the config, the networks, then the training state.
+    files: Vec<(&'static str, Vec<u8>)>,
+    /// How many of `files`, from the first, a network snapshot keeps (the config and the
+    /// networks).
+    snapshot_files: usize,
+    /// The state file, with the checksum of every file.
+    state: CheckpointState,
+}
+
+impl Contents {
+    /// Serialises `trainer`: its resolved config, every network and the whole training state.
+    pub fn of(trainer: &Trainer) -> Result<Self, CheckpointError> {
+        let config = trainer.config().to_toml_string().into_bytes();
+        let mut files = vec![(CONFIG_FILE, config)];
+        files.extend(trainer.network_files()?);
+        let snapshot_files = files.len();
+        files.extend(trainer.state_files()?);
+        let checksums = files
+            .iter()
+            .map(|(name, bytes)| (name.to_string(), checksum(bytes)))
+            .collect();
+        Ok(Self {
+            files,
+            snapshot_files,
+            state: CheckpointState {
+                format: FORMAT,
+                version: trainer.version(),
+                env_steps: trainer.env_steps(),
+                episodes: trainer.episodes(),
+                checksums,
+            },
+        })
+    }
+
+    /// The env steps the checkpoint was taken at.
+    pub fn env_steps(&self) -> u64 {
+        self.state.env_steps
+    }
+
+    /// The bytes of all files.
+    pub fn bytes(&self) -> u64 {
+        self.files.iter().map(|(_, b)| b.len() as u64).sum()
+    }
+}
+
 /// Writes the trainer's config, networks and training state to `<run_dir>/checkpoint/` (see
-/// the module docs for the order of the steps).
+/// the module docs for the order of the steps), on this thread.
 pub fn save(trainer: &Trainer, run_dir: &Path) -> Result<Saved, CheckpointError> {
     let started = Instant::now();
-    let mut bytes = 0;
-    let path = save_until(trainer, run_dir, &mut bytes, |_| true)?;
+    let contents = Contents::of(trainer)?;
+    let path = write_until(&contents, run_dir, |_| true)?;
     Ok(Saved {
         path,
-        bytes,
+        bytes: contents.bytes(),
         seconds: started.elapsed().as_secs_f64(),
     })
 }
 
-/// [`save`], stopping after the first step for which `go_on` returns `false`, as a crash there
+/// Writes `contents` to `<run_dir>/checkpoint/`; `seconds` in the answer is the write alone.
+pub fn write(contents: &Contents, run_dir: &Path) -> Result<Saved, CheckpointError> {
+    let started = Instant::now();
+    let path = write_until(contents, run_dir, |_| true)?;
+    Ok(Saved {
+        path,
+        bytes: contents.bytes(),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// [`write`], stopping after the first step for which `go_on` returns `false`, as a crash there
 /// would (for tests of what a crash leaves).
-/// `written` counts the bytes written.
-pub fn save_until(
-    trainer: &Trainer,
+pub fn write_until(
+    contents: &Contents,
     run_dir: &Path,
-    written: &mut u64,
     mut go_on: impl FnMut(SaveStep) -> bool,
 ) -> Result<PathBuf, CheckpointError> {
     let target = run_dir.join(CHECKPOINT_DIR);
     let partial = run_dir.join(PARTIAL_DIR);
     let previous = run_dir.join(PREVIOUS_DIR);
-    let mut write = |name: &str, bytes: &[u8]| {
-        let path = partial.join(name);
-        *written += bytes.len() as u64;
-        write_synced(&path, bytes).map_err(io_error(&path))
-    };
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(io_error(&partial))?;
-    }
-    std::fs::create_dir_all(&partial).map_err(io_error(&partial))?;
-    let mut checksums = BTreeMap::new();
-    let config = trainer.config().to_toml_string().into_bytes();
-    let contents = [(CONFIG_FILE, config)]
-        .into_iter()
-        .chain(trainer.network_files()?)
-        .chain(trainer.state_files()?);
-    for (name, bytes) in contents {
-        write(name, &bytes)?;
-        checksums.insert(name.to_string(), checksum(&bytes));
-    }
-    let state = CheckpointState {
-        format: FORMAT,
-        version: trainer.version(),
-        env_steps: trainer.env_steps(),
-        episodes: trainer.episodes(),
-        checksums,
-    };
-    let state = toml::to_string(&state).expect("the state file serialises");
-    write(STATE_FILE, state.as_bytes())?;
-    sync_dir(&partial).map_err(io_error(&partial))?;
+    write_folder(&partial, &contents.files, &contents.state)?;
     if !go_on(SaveStep::PartialWritten) {
         return Ok(partial);
     }
@@ -217,6 +258,72 @@ pub fn save_until(
     }
     go_on(SaveStep::OldRemoved);
     Ok(target)
+}
+
+/// Writes the config and networks of `contents` (what `csr eval` and `csr plot subgoals`
+/// read, a few MB) to `<run_dir>/snapshots/<env steps, 9 digits>/`, through a `.partial`
+/// folder renamed in: a snapshot folder with a state file is complete. An existing snapshot of
+/// the same step is replaced.
+pub fn write_snapshot(contents: &Contents, run_dir: &Path) -> Result<PathBuf, CheckpointError> {
+    let snapshots = run_dir.join(SNAPSHOTS_DIR);
+    let target = snapshots.join(format!("{:09}", contents.env_steps()));
+    let partial = snapshots.join(format!("{:09}.partial", contents.env_steps()));
+    let files = &contents.files[..contents.snapshot_files];
+    let state = CheckpointState {
+        checksums: files
+            .iter()
+            .map(|(name, _)| (name.to_string(), contents.state.checksums[*name].clone()))
+            .collect(),
+        ..contents.state.clone()
+    };
+    write_folder(&partial, files, &state)?;
+    if target.exists() {
+        std::fs::remove_dir_all(&target).map_err(io_error(&target))?;
+    }
+    std::fs::rename(&partial, &target).map_err(io_error(&target))?;
+    sync_dir(&snapshots).map_err(io_error(&snapshots))?;
+    Ok(target)
+}
+
+/// The complete network snapshots of a run folder as `(env steps, folder)`, oldest first
+/// (none when it has no `snapshots/`).
+pub fn snapshots(run_dir: &Path) -> io::Result<Vec<(u64, PathBuf)>> {
+    let dir = run_dir.join(SNAPSHOTS_DIR);
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(&dir)? {
+        let path = entry?.path();
+        let step = path
+            .file_name()
+            .and_then(|n| n.to_str()?.parse::<u64>().ok());
+        if let Some(step) = step.filter(|_| path.join(STATE_FILE).is_file()) {
+            found.push((step, path));
+        }
+    }
+    found.sort();
+    Ok(found)
+}
+
+/// Writes `files` and then `state` as the state file into a fresh folder `dir` (whatever was
+/// there is removed first), each file and the folder fsynced.
+fn write_folder(
+    dir: &Path,
+    files: &[(&'static str, Vec<u8>)],
+    state: &CheckpointState,
+) -> Result<(), CheckpointError> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(io_error(dir))?;
+    }
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let state = toml::to_string(state).expect("the state file serialises");
+    let state = [(STATE_FILE, state.into_bytes())];
+    for (name, bytes) in files.iter().chain(&state) {
+        let path = dir.join(name);
+        write_synced(&path, bytes).map_err(io_error(&path))?;
+    }
+    sync_dir(dir).map_err(io_error(dir))
 }
 
 /// Writes `bytes` to `path` and waits until they are on disk.
@@ -339,6 +446,18 @@ fn read_resumable_state(dir: &Path) -> Result<CheckpointState, CheckpointError> 
             ),
         });
     }
+    if let Some(missing) = state_files::ALL
+        .iter()
+        .find(|name| !state.checksums.contains_key(**name))
+    {
+        return Err(CheckpointError::Invalid {
+            path: dir.join(STATE_FILE),
+            why: format!(
+                "lists no training state ({missing}): a network snapshot, which `csr eval` \
+                 reads but --resume cannot"
+            ),
+        });
+    }
     Ok(state)
 }
 
@@ -430,7 +549,7 @@ mod tests {
             let run_dir = dir.path();
             save(&old, run_dir).unwrap();
             let mut seen = Vec::new();
-            save_until(&new, run_dir, &mut 0, |step| {
+            write_until(&Contents::of(&new).unwrap(), run_dir, |step| {
                 seen.push(step);
                 step != crash_after
             })

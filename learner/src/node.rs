@@ -138,6 +138,8 @@ struct Learner<'a> {
     eval_ids: u64,
     last_eval_success_rate: Option<f64>,
     next_checkpoint: u64,
+    last_checkpoint: Instant,
+    checkpoints: checkpoint::Writer,
     credits_due: bool,
     last_credit: Instant,
     last_flush: Instant,
@@ -166,15 +168,9 @@ pub fn run(
         learner.record_actor_stats()?;
         learner.evaluate()?;
         learner.flush_metrics()?;
-        if learner.trainer.env_steps() >= learner.next_checkpoint {
-            learner.checkpoint(&options.run_dir)?;
-            learner.next_checkpoint = next_multiple(
-                learner.trainer.env_steps(),
-                learner.config.learner.checkpoint_every_steps,
-            );
-        }
+        learner.checkpoint_if_due()?;
     }
-    learner.finish(&options.run_dir)
+    learner.finish()
 }
 
 /// The first multiple of `every` after `step` (`every` > 0).
@@ -256,6 +252,11 @@ impl<'a> Learner<'a> {
             eval_ids: 0,
             last_eval_success_rate: None,
             next_checkpoint: next_multiple(steps, config.learner.checkpoint_every_steps),
+            last_checkpoint: Instant::now(),
+            checkpoints: checkpoint::Writer::new(
+                &options.run_dir,
+                config.learner.keep_network_snapshots,
+            ),
             credits_due: true,
             last_credit: Instant::now(),
             last_flush: Instant::now(),
@@ -594,9 +595,38 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
-    /// Writes a checkpoint, and logs and records its size and write time.
-    fn checkpoint(&mut self, run_dir: &std::path::Path) -> Result<PathBuf, LearnerError> {
-        let saved = checkpoint::save(&self.trainer, run_dir)?;
+    /// Every `checkpoint_every_steps` env steps, or `checkpoint_every_minutes` after the last
+    /// one: serialises the trainer here and hands the files to the background writer. Records
+    /// a write that has finished.
+    fn checkpoint_if_due(&mut self) -> Result<(), LearnerError> {
+        if let Some(saved) = self.checkpoints.poll()? {
+            self.record_checkpoint(&saved)?;
+        }
+        let minutes = self.config.learner.checkpoint_every_minutes;
+        let late = minutes > 0.0 && self.last_checkpoint.elapsed().as_secs_f64() >= minutes * 60.0;
+        if self.trainer.env_steps() < self.next_checkpoint && !late {
+            return Ok(());
+        }
+        let started = Instant::now();
+        let contents = checkpoint::Contents::of(&self.trainer)?;
+        self.metrics.scalar(
+            keys::CHECKPOINT_SERIALISE_SECONDS,
+            self.trainer.env_steps(),
+            started.elapsed().as_secs_f64(),
+        )?;
+        if let Some(saved) = self.checkpoints.start(contents)? {
+            self.record_checkpoint(&saved)?;
+        }
+        self.next_checkpoint = next_multiple(
+            self.trainer.env_steps(),
+            self.config.learner.checkpoint_every_steps,
+        );
+        self.last_checkpoint = Instant::now();
+        Ok(())
+    }
+
+    /// Logs and records the size and write time of a checkpoint that is on disk.
+    fn record_checkpoint(&mut self, saved: &checkpoint::Saved) -> Result<(), LearnerError> {
         let step = self.trainer.env_steps();
         let megabytes = saved.bytes as f64 / 1e6;
         tracing::info!(
@@ -609,12 +639,22 @@ impl<'a> Learner<'a> {
             .scalar(keys::CHECKPOINT_MEGABYTES, step, megabytes)?;
         self.metrics
             .scalar(keys::CHECKPOINT_SECONDS, step, saved.seconds)?;
-        Ok(saved.path)
+        Ok(())
     }
 
-    /// The final checkpoint, then `Control::Stop` to the actors.
-    fn finish(mut self, run_dir: &std::path::Path) -> Result<LearnerSummary, LearnerError> {
-        let checkpoint = self.checkpoint(run_dir)?;
+    /// The final checkpoint (after any write in flight), then `Control::Stop` to the actors.
+    fn finish(mut self) -> Result<LearnerSummary, LearnerError> {
+        if let Some(saved) = self.checkpoints.wait()? {
+            self.record_checkpoint(&saved)?;
+        }
+        self.checkpoints
+            .start(checkpoint::Contents::of(&self.trainer)?)?;
+        let saved = self
+            .checkpoints
+            .wait()?
+            .expect("the final write was started");
+        self.record_checkpoint(&saved)?;
+        let checkpoint = saved.path;
         self.metrics.flush()?;
         self.progress.finish();
         self.runtime

@@ -61,7 +61,11 @@ pub fn run(args: CheckpointBenchArgs) -> Result<(), CliError> {
 
     let dir = std::env::temp_dir().join(format!("csr-bench-checkpoint-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let saved = checkpoint::save(&trainer, &dir).context("writing the checkpoint")?;
+    // What the learner does: serialise on the update thread, write on the checkpoint thread.
+    let serialising = Instant::now();
+    let contents = checkpoint::Contents::of(&trainer).context("serialising the checkpoint")?;
+    let serialise_seconds = serialising.elapsed().as_secs_f64();
+    let saved = checkpoint::write(&contents, &dir).context("writing the checkpoint")?;
     let mut sizes: Vec<(String, u64)> = std::fs::read_dir(&saved.path)
         .context("listing the checkpoint")?
         .filter_map(|e| {
@@ -76,8 +80,10 @@ pub fn run(args: CheckpointBenchArgs) -> Result<(), CliError> {
     let _ = std::fs::remove_dir_all(&dir);
     resumed?;
     println!(
-        "checkpoint: {:.1} MB written in {:.2} s ({:.0} MB/s), read and restored in {:.2} s",
+        "checkpoint: {:.1} MB serialised in {:.2} s (the update thread's pause), written in \
+         {:.2} s ({:.0} MB/s, the checkpoint thread), read and restored in {:.2} s",
         saved.bytes as f64 / 1e6,
+        serialise_seconds,
         saved.seconds,
         saved.bytes as f64 / 1e6 / saved.seconds,
         read_seconds

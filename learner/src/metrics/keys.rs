@@ -37,6 +37,8 @@ pub const THROTTLING: &str = "learner/throttling";
 pub const CHECKPOINT_MEGABYTES: &str = "learner/checkpoint_megabytes";
 /// `learner/checkpoint_seconds`.
 pub const CHECKPOINT_SECONDS: &str = "learner/checkpoint_seconds";
+/// `learner/checkpoint_serialise_seconds`.
+pub const CHECKPOINT_SERIALISE_SECONDS: &str = "learner/checkpoint_serialise_seconds";
 /// `replay/low_size`.
 pub const REPLAY_LOW_SIZE: &str = "replay/low_size";
 /// `replay/high_size`.
