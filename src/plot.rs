@@ -1,3 +1,5 @@
+//! `csr plot`: learning curves (here) and the learned subgoal space ([`subgoals`]).
+//!
 //! `csr plot curves`: learning curves of runs against env steps, as the paper's Fig. 4 draws
 //! them: the mean over seeds and its 95% confidence interval (Student t, section V-B), one
 //! colour per config, every curve smoothed alike.
@@ -20,11 +22,15 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::CliError;
 
+mod subgoals;
+
 /// `csr plot ...`.
 #[derive(Debug, Subcommand)]
 pub enum PlotCommand {
     /// Learning curves of runs or sweeps against env steps: mean and 95% CI over seeds.
     Curves(CurvesArgs),
+    /// The learned subgoal space phi_c over the maze, one panel per checkpoint or run (Fig. 6-9).
+    Subgoals(subgoals::SubgoalsArgs),
 }
 
 /// Flags of `csr plot curves`.
@@ -54,7 +60,18 @@ pub struct CurvesArgs {
 pub fn run(command: PlotCommand) -> Result<(), CliError> {
     match command {
         PlotCommand::Curves(args) => curves(&args),
+        PlotCommand::Subgoals(args) => subgoals::subgoals(&args),
     }
+}
+
+/// Registers the TrueType font at `path` as plotters' `sans-serif`.
+fn register_font(path: &Path) -> Result<(), CliError> {
+    let usage = CliError::Usage;
+    let font = std::fs::read(path)
+        .with_context(|| format!("--font {}", path.display()))
+        .map_err(usage)?;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(font.into()))
+        .map_err(|_| usage(anyhow!("--font {}: not a TrueType font", path.display())))
 }
 
 fn curves(args: &CurvesArgs) -> Result<(), CliError> {
@@ -62,16 +79,7 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
     if args.smooth == 0 {
         return Err(usage(anyhow!("--smooth must be at least 1")));
     }
-    let font = std::fs::read(&args.font)
-        .with_context(|| format!("--font {}", args.font.display()))
-        .map_err(usage)?;
-    plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(font.into()))
-        .map_err(|_| {
-            usage(anyhow!(
-                "--font {}: not a TrueType font",
-                args.font.display()
-            ))
-        })?;
+    register_font(&args.font)?;
     let runs = discover_runs(&args.runs).map_err(usage)?;
     let mut groups: BTreeMap<String, Group> = BTreeMap::new();
     for run in &runs {

@@ -1,4 +1,5 @@
-//! `csr plot curves` through the binary, on small run folders written here.
+//! `csr plot curves` and `csr plot subgoals` through the binary, on small run folders written
+//! here and on a short run.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -83,4 +84,65 @@ fn curves_refuse_a_folder_without_runs_and_a_missing_metric() {
     let output = plot(&["--metric", "eval/nothing"], &one);
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("no `eval/nothing` values"));
+}
+
+#[test]
+fn subgoals_of_a_short_run_draw_a_panel_per_snapshot_and_refuse_a_missing_step() {
+    let dir = scratch("plot-subgoals");
+    let run = dir.join("run");
+    let output = Command::new(CSR)
+        .args(["train", "--config"])
+        .arg(repo().join("configs/pointmaze-u.toml"))
+        .args(["--actors", "1", "--steps", "2000", "--run-dir"])
+        .arg(&run)
+        .args(["--set", "learner.checkpoint_every_steps=1000"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    // One snapshot per checkpoint: two periodic ones and the final one (which may share the
+    // second's step).
+    let mut steps: Vec<String> = std::fs::read_dir(run.join("snapshots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    steps.sort();
+    assert!((2..=3).contains(&steps.len()), "{steps:?}");
+    let plot = |args: &[&str]| {
+        let out = dir.join(format!("subgoals-{}.png", args.len()));
+        let output = Command::new(CSR)
+            .args(["plot", "subgoals"])
+            .arg(&run)
+            .arg("-o")
+            .arg(&out)
+            .args(args)
+            .output()
+            .unwrap();
+        (output, out)
+    };
+    let (output, out) = plot(&["--checkpoints", "all"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(stdout.contains("affine residual"), "{stdout}");
+    // The maze panel, then one per snapshot, 420 pixels each.
+    assert_eq!(png_size(&out), (420 * (steps.len() as u32 + 1), 420));
+    // The latest checkpoint alone.
+    let (output, out) = plot(&[]);
+    assert!(output.status.success());
+    assert_eq!(png_size(&out), (840, 420));
+    let (output, _) = plot(&["--checkpoints", "1234", "--per-cell", "3"]);
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("no snapshot at step 1234")
+            && stderr.contains(steps[0].trim_start_matches('0')),
+        "{stderr}"
+    );
 }
