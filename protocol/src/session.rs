@@ -29,7 +29,7 @@ impl RunAddress {
 
 /// A peer-mode configuration that listens on `listen` and connects to `connect` (endpoints such
 /// as `tcp/127.0.0.1:7447`), with multicast scouting off, as containers and loopback tests
-/// need. Either list may be empty: the learner usually listens, actors connect.
+/// need, and blocked publishers patient ([`BLOCK_BEFORE_CLOSE_MICROS`]). Either list may be empty: the learner usually listens, actors connect.
 pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, ProtocolError> {
     let mut config = Config::default();
     let set = |config: &mut Config, key: &str, value: String| {
@@ -41,8 +41,20 @@ pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, Prot
     set(&mut config, "scouting/multicast/enabled", "false".into())?;
     set(&mut config, "listen/endpoints", json_list(listen))?;
     set(&mut config, "connect/endpoints", json_list(connect))?;
+    set(
+        &mut config,
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        BLOCK_BEFORE_CLOSE_MICROS.to_string(),
+    )?;
     Ok(config)
 }
+
+/// How long a blocked publisher waits for room in its link's queue before zenoh closes the
+/// link, in microseconds: 60 s instead of zenoh's 5. Under a flood (`csr bench load`: 64
+/// actors publishing as fast as they can) a sender's queue stays full for more than 5 s at a
+/// time, and closing the link throws away every message queued on it. A peer that is really
+/// gone is found by zenoh's lease (10 s) instead.
+pub const BLOCK_BEFORE_CLOSE_MICROS: u64 = 60_000_000;
 
 /// Checks a `--listen` or `--connect` value: a Zenoh endpoint `tcp/<host>:<port>` (TCP is the
 /// only link this build has). For `clap`'s `value_parser`, so a bad value is a usage error
@@ -90,6 +102,18 @@ fn json_list(items: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sessions_are_peers_without_scouting_and_with_patient_blocked_publishers() {
+        let config = peer_config(&["tcp/127.0.0.1:7447".into()], &[]).unwrap();
+        let get = |key: &str| config.get_json(key).unwrap();
+        assert_eq!(get("mode"), "\"peer\"");
+        assert_eq!(get("scouting/multicast/enabled"), "false");
+        assert_eq!(
+            get("transport/link/tx/queue/congestion_control/block/wait_before_close"),
+            BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+    }
 
     #[test]
     fn endpoints_are_tcp_host_and_port() {

@@ -262,6 +262,12 @@ impl Node {
             if let Ok(reply) = replies.recv_async().await {
                 return match reply.into_result() {
                     Ok(sample) => self.intake.accept_sample(&sample),
+                    // zenoh's own answer to a query that timed out (a learner too busy to
+                    // reply within the second): ask again.
+                    Err(err) if is_query_timeout(&err) => {
+                        tokio::time::sleep(Duration::from_millis(50).min(left)).await;
+                        continue;
+                    }
                     Err(err) => Err(ProtocolError::Refused(
                         err.payload()
                             .try_to_string()
@@ -449,6 +455,15 @@ impl BundleServer {
     pub fn try_hello(&mut self) -> Option<Hello> {
         self.hellos.try_recv().ok()
     }
+}
+
+/// Whether a reply error is the one zenoh itself delivers when a query's timeout passes (its
+/// payload is `Timeout`), rather than a refusal the learner sent. A learner's refusal always
+/// names what was wrong, so it is never that one word.
+fn is_query_timeout(err: &zenoh::query::ReplyError) -> bool {
+    err.payload()
+        .try_to_string()
+        .is_ok_and(|text| text == "Timeout")
 }
 
 /// The actor's end of the bundle channel (see [`Node::join_bundles`]).

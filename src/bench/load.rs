@@ -55,13 +55,17 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
         "learner.checkpoint_every_steps=1000000000000",
         "learner.episode_store_episodes=2000",
     ];
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let log_path = dir.join("learner.log");
+    let log = std::fs::File::create(&log_path)
+        .with_context(|| format!("creating {}", log_path.display()))?;
     let mut learner = Command::new(&exe);
     learner
         .args(["learner", "--config", "configs/pointmaze-u.toml"])
         .args(["--listen", &endpoint, "--run-id", &run_id, "--run-dir"])
         .arg(&run_dir)
         .stdout(Stdio::null())
-        .stderr(Stdio::null());
+        .stderr(Stdio::from(log));
     for set in sets {
         learner.args(["--set", set]);
     }
@@ -92,30 +96,36 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
                 Arc::clone(&publishing),
             );
             tasks.push(tokio::spawn(async move {
-                if synthetic_actor(k, &address, &sent, &publishing)
-                    .await
-                    .is_err()
-                {
+                let node = synthetic_actor(k, &address, &sent, &publishing).await;
+                if let Err(err) = &node {
+                    eprintln!("synthetic actor {k} did not join: {err}");
                     failed.fetch_add(1, Ordering::Relaxed);
                 }
+                node.ok()
             }));
         }
         // Publishing starts as each actor has joined; the clock runs from the first call.
         let started = Instant::now();
         tokio::time::sleep(Duration::from_secs_f64(args.seconds)).await;
         publishing.store(false, Ordering::Relaxed);
+        let mut sessions = Vec::new();
         for task in tasks {
-            let _ = task.await;
+            sessions.extend(task.await.ok().flatten());
         }
-        started
+        (started, sessions)
     });
+    let (started, sessions) = started;
     let publish_seconds = started.elapsed().as_secs_f64();
-    // Let the learner drain its queues, then read its memory and stop it.
+    // Let the learner drain its queues, then read its memory and stop it. The actors' sessions
+    // stay open meanwhile: a `put` returns once its message is queued, and closing a session
+    // drops what its queues still hold; and a learner that saw an actor leave refuses what
+    // arrives from it after (the episodes this bench used to count as lost).
     std::thread::sleep(DRAIN);
     let peak_rss_mb = peak_rss_kb(pid).map(|kb| kb as f64 / 1024.0);
     // SAFETY: kill(2) on the pid of a child we have not yet reaped.
     unsafe { libc::kill(pid as libc::pid_t, libc::SIGINT) };
     let status = learner.wait().context("waiting for the learner")?;
+    drop(sessions);
     if !status.success() {
         return Err(CliError::Runtime(anyhow!(
             "the learner exited with {status}"
@@ -126,7 +136,6 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
             .context("reading the learner's final checkpoint")?;
     let refused = last_metric(&run_dir, "transport/rejected_messages").unwrap_or(0.0) as u64;
     let dropped = last_metric(&run_dir, "transport/dropped_steps").unwrap_or(0.0) as u64;
-    let _ = std::fs::remove_dir_all(&dir);
 
     let sent = sent.load(Ordering::Relaxed);
     let received = state.episodes;
@@ -147,20 +156,26 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
         state.env_steps,
         peak_rss_mb.map_or_else(|| "-".into(), |mb| format!("{mb:.0} MB"))
     );
-    if lost > 0 {
-        return Err(CliError::Runtime(anyhow!("{lost} episodes lost")));
+    if lost > 0 || refused > 0 {
+        // Keep the learner's log, which says what it refused and who left.
+        return Err(CliError::Runtime(anyhow!(
+            "{lost} episodes lost, {refused} refused; the learner's log is {}",
+            log_path.display()
+        )));
     }
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
 
 /// One synthetic actor: joins like a real one, then publishes whole episodes until told to
-/// stop, counting them in `sent`.
+/// stop, counting them in `sent`. Returns its node and its liveliness token: the session must
+/// stay open, and the actor present, until the learner has taken what is in flight.
 async fn synthetic_actor(
     k: usize,
     address: &RunAddress,
     sent: &AtomicU64,
     publishing: &AtomicBool,
-) -> Result<(), csr_protocol::ProtocolError> {
+) -> Result<(Node, impl Send + use<>), csr_protocol::ProtocolError> {
     let timeout = Duration::from_secs(60);
     let (session, keys) = address.open().await?;
     let codec = Codec::default();
@@ -169,7 +184,7 @@ async fn synthetic_actor(
         .map_err(|e| csr_protocol::ProtocolError::Refused(e.to_string()))?;
     let node = Node::new(session, keys.clone(), codec, info.shapes.clone());
     let id = format!("load-{k}");
-    let _alive = node.declare_alive(&id).await?;
+    let alive = node.declare_alive(&id).await?;
     let hello = Hello {
         protocol_version: PROTOCOL_VERSION,
         actor_id: id.clone(),
@@ -200,7 +215,8 @@ async fn synthetic_actor(
         episode_id += 1;
         tokio::task::yield_now().await;
     }
-    Ok(())
+    drop(chunks);
+    Ok((node, alive))
 }
 
 /// The peak resident memory of process `pid` (`VmHWM`), in kB.
