@@ -222,32 +222,24 @@ impl Panel {
     }
 }
 
-/// The run folder's name of a checkpoint folder (`RUN/checkpoint`, `RUN/snapshots/STEP`).
+/// The name of the run a checkpoint folder belongs to: `RUN` for `RUN/checkpoint`,
+/// `RUN/checkpoint.previous` and `RUN/snapshots/STEP`; the folder's own name otherwise.
 fn run_name(folder: &Path) -> String {
-    let mut run = folder;
-    while let Some(parent) = run.parent() {
-        let name = run.file_name().map(|n| n.to_string_lossy().into_owned());
-        let inside = name.as_deref().is_some_and(|n| {
-            n == checkpoint::CHECKPOINT_DIR
-                || n == checkpoint::PREVIOUS_DIR
-                || parent
-                    .file_name()
-                    .is_some_and(|p| p == checkpoint::SNAPSHOTS_DIR)
-                || n == checkpoint::SNAPSHOTS_DIR
-        });
-        if !inside {
-            break;
-        }
-        run = parent;
-    }
-    run.file_name()
-        .map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into())
+    let name = |path: &Path| path.file_name().map(|n| n.to_string_lossy().into_owned());
+    let parent = folder.parent();
+    let run = match (name(folder).as_deref(), parent.and_then(name).as_deref()) {
+        (Some(checkpoint::CHECKPOINT_DIR | checkpoint::PREVIOUS_DIR), _) => parent,
+        (_, Some(checkpoint::SNAPSHOTS_DIR)) => parent.and_then(Path::parent),
+        _ => Some(folder),
+    };
+    run.and_then(name)
+        .unwrap_or_else(|| folder.display().to_string())
 }
 
 /// `sqrt(1 - R^2)` of the best affine map from point set `from` to `to` (both 2 wide, row by
 /// row the same states): 0 for the same picture up to an affine map, about 1 for unrelated
 /// ones. `None` when `to` does not vary.
-pub(crate) fn affine_residual(from: &[f32], to: &[f32]) -> Option<f64> {
+fn affine_residual(from: &[f32], to: &[f32]) -> Option<f64> {
     affine_r2(from, 2, to, 2).map(|r2| (1.0 - r2).max(0.0).sqrt())
 }
 
@@ -377,6 +369,18 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn panels_are_named_after_their_run() {
+        for folder in [
+            "runs/a/checkpoint",
+            "runs/a/checkpoint.previous",
+            "runs/a/snapshots/000100000",
+            "runs/a",
+        ] {
+            assert_eq!(run_name(Path::new(folder)), "a", "{folder}");
+        }
+    }
 
     #[test]
     fn the_affine_residual_is_zero_for_an_affine_copy_and_large_for_a_shuffled_one() {
