@@ -138,7 +138,8 @@ struct Learner<'a> {
     eval_ids: u64,
     last_eval_success_rate: Option<f64>,
     next_checkpoint: u64,
-    last_checkpoint: Instant,
+    /// When the last checkpoint was taken, and at which env step.
+    last_checkpoint: (Instant, u64),
     checkpoints: checkpoint::Writer,
     credits_due: bool,
     last_credit: Instant,
@@ -171,6 +172,19 @@ pub fn run(
         learner.checkpoint_if_due()?;
     }
     learner.finish()
+}
+
+/// Whether a checkpoint is due at `steps`: the step schedule has reached `next_step`, or
+/// `minutes` (> 0) have passed since the last one (`since`, taken at `last_steps`) and the run
+/// has moved since.
+fn checkpoint_due(
+    steps: u64,
+    next_step: u64,
+    (since, last_steps): (Duration, u64),
+    minutes: f64,
+) -> bool {
+    let late = minutes > 0.0 && since.as_secs_f64() >= minutes * 60.0;
+    steps >= next_step || (late && steps > last_steps)
 }
 
 /// The first multiple of `every` after `step` (`every` > 0).
@@ -252,7 +266,7 @@ impl<'a> Learner<'a> {
             eval_ids: 0,
             last_eval_success_rate: None,
             next_checkpoint: next_multiple(steps, config.learner.checkpoint_every_steps),
-            last_checkpoint: Instant::now(),
+            last_checkpoint: (Instant::now(), steps),
             checkpoints: checkpoint::Writer::new(
                 &options.run_dir,
                 config.learner.keep_network_snapshots,
@@ -602,9 +616,13 @@ impl<'a> Learner<'a> {
         if let Some(saved) = self.checkpoints.poll()? {
             self.record_checkpoint(&saved)?;
         }
-        let minutes = self.config.learner.checkpoint_every_minutes;
-        let late = minutes > 0.0 && self.last_checkpoint.elapsed().as_secs_f64() >= minutes * 60.0;
-        if self.trainer.env_steps() < self.next_checkpoint && !late {
+        let due = checkpoint_due(
+            self.trainer.env_steps(),
+            self.next_checkpoint,
+            (self.last_checkpoint.0.elapsed(), self.last_checkpoint.1),
+            self.config.learner.checkpoint_every_minutes,
+        );
+        if !due {
             return Ok(());
         }
         let started = Instant::now();
@@ -621,7 +639,7 @@ impl<'a> Learner<'a> {
             self.trainer.env_steps(),
             self.config.learner.checkpoint_every_steps,
         );
-        self.last_checkpoint = Instant::now();
+        self.last_checkpoint = (Instant::now(), self.trainer.env_steps());
         Ok(())
     }
 
@@ -729,4 +747,29 @@ fn record_round(
         *updates_since = (Instant::now(), 0);
     }
     Ok(mean_lag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_checkpoint_is_due_by_steps_or_by_minutes_once_the_run_has_moved() {
+        let now = (Duration::ZERO, 1_000);
+        let an_hour_ago = (Duration::from_secs(3_600), 1_000);
+        assert!(!checkpoint_due(1_500, 2_000, now, 30.0));
+        assert!(checkpoint_due(2_000, 2_000, now, 30.0), "the step schedule");
+        assert!(
+            checkpoint_due(1_500, 2_000, an_hour_ago, 30.0),
+            "30 minutes passed"
+        );
+        assert!(
+            !checkpoint_due(1_500, 2_000, an_hour_ago, 0.0),
+            "minutes off"
+        );
+        assert!(
+            !checkpoint_due(1_000, 2_000, an_hour_ago, 30.0),
+            "no new step since the last checkpoint"
+        );
+    }
 }
