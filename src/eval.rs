@@ -16,7 +16,7 @@ use crate::CliError;
 /// Flags of `csr eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// A run folder (or its `checkpoint/` folder).
+    /// A run folder, its `checkpoint/` folder or one of its `snapshots/<env steps>/`.
     #[arg(long)]
     checkpoint: PathBuf,
     /// Evaluation episodes (paper: 10).
@@ -39,7 +39,8 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     if args.checkpoint.join(crate::run_folder::RUN_FILE).is_file() && !checkpoint.is_dir() {
         return Err(CliError::Usage(anyhow::anyhow!(
             "--checkpoint {}: the run has no checkpoint yet (one is written every \
-             learner.checkpoint_every_steps env steps and when the learner stops)",
+             learner.checkpoint_every_steps env steps or learner.checkpoint_every_minutes, \
+             and when the learner stops)",
             args.checkpoint.display()
         )));
     }
