@@ -115,14 +115,17 @@ fn checksum(bytes: &[u8]) -> String {
     format!("{:08x}", crc32fast::hash(bytes))
 }
 
-/// What [`save`] wrote, for the log and the metrics.
+/// What [`save`] or [`write`] wrote, for the log and the metrics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Saved {
     /// The checkpoint folder.
     pub path: PathBuf,
+    /// The env steps the checkpoint was taken at.
+    pub env_steps: u64,
     /// Bytes written.
     pub bytes: u64,
-    /// Seconds the whole save took (serialisation, writes, fsyncs, renames).
+    /// Seconds it took: the whole save for [`save`] (serialisation, writes, fsyncs, renames),
+    /// the write alone for [`write`].
     pub seconds: f64,
 }
 
@@ -201,12 +204,10 @@ impl Contents {
 /// the module docs for the order of the steps), on this thread.
 pub fn save(trainer: &Trainer, run_dir: &Path) -> Result<Saved, CheckpointError> {
     let started = Instant::now();
-    let contents = Contents::of(trainer)?;
-    let path = write_until(&contents, run_dir, |_| true)?;
+    let saved = write(&Contents::of(trainer)?, run_dir)?;
     Ok(Saved {
-        path,
-        bytes: contents.bytes(),
         seconds: started.elapsed().as_secs_f64(),
+        ..saved
     })
 }
 
@@ -216,6 +217,7 @@ pub fn write(contents: &Contents, run_dir: &Path) -> Result<Saved, CheckpointErr
     let path = write_until(contents, run_dir, |_| true)?;
     Ok(Saved {
         path,
+        env_steps: contents.env_steps(),
         bytes: contents.bytes(),
         seconds: started.elapsed().as_secs_f64(),
     })

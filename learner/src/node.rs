@@ -643,9 +643,10 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
-    /// Logs and records the size and write time of a checkpoint that is on disk.
+    /// Logs and records, at the step it was taken, the size and write time of a checkpoint
+    /// that is on disk.
     fn record_checkpoint(&mut self, saved: &checkpoint::Saved) -> Result<(), LearnerError> {
-        let step = self.trainer.env_steps();
+        let step = saved.env_steps;
         let megabytes = saved.bytes as f64 / 1e6;
         tracing::info!(
             step,
