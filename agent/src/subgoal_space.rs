@@ -23,6 +23,28 @@ pub fn encode(
     }
 }
 
+/// [`encode`] with its space and a copy of `phi_c` bundled: a snapshot of the map from
+/// observations to subgoal coordinates that can live on another thread than the
+/// representation that made it (the learner's low level relabels its rewards with one between
+/// representation rounds).
+#[derive(Debug, Clone)]
+pub struct SubgoalEncoder {
+    space: SubgoalSpace,
+    phi_c: CausalEncoder,
+}
+
+impl SubgoalEncoder {
+    /// The map of `space` with `phi_c` (used for [`SubgoalSpace::Learned`] only).
+    pub fn new(space: SubgoalSpace, phi_c: CausalEncoder) -> Self {
+        Self { space, phi_c }
+    }
+
+    /// The subgoal-space coordinates of row-major observations, row-major `[rows, dim]`.
+    pub fn encode(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        encode(self.space, &self.phi_c, obs)
+    }
+}
+
 /// The first two numbers of each `obs_dim`-wide row: the robot's xy in every maze task.
 pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
     if obs_dim < 2 {

@@ -397,6 +397,11 @@ pub struct LearnerConfig {
     pub keep_network_snapshots: bool,
     /// Episodes kept in the store the representation samples from (L_nce, L_stb need episodes).
     pub episode_store_episodes: usize,
+    /// Threads an update round runs on: 2 (the default) trains the high level, the
+    /// representation and RND on a second thread beside the low-level TD3, whose batches a
+    /// third samples ahead; 1 runs the same work in order on the calling thread, for debugging
+    /// and profiling. Both give the same updates and the same weights.
+    pub update_threads: usize,
 }
 
 impl Default for LearnerConfig {
@@ -411,6 +416,7 @@ impl Default for LearnerConfig {
             checkpoint_every_minutes: 30.0,
             keep_network_snapshots: true,
             episode_store_episodes: 2_000,
+            update_threads: 2,
         }
     }
 }

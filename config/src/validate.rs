@@ -186,6 +186,12 @@ impl Config {
             "learner.episode_store_episodes",
             l.episode_store_episodes as u64,
         )?;
+        if !(1..=2).contains(&l.update_threads) {
+            return Err(fail(
+                "learner.update_threads",
+                format!("must be 1 or 2, got {}", l.update_threads),
+            ));
+        }
         Ok(())
     }
 }

@@ -114,6 +114,11 @@ fn impossible_values_name_their_key() {
             "rate_margin_steps = 0",
             "learner.rate_margin_steps",
         ),
+        (
+            "update_threads = 2",
+            "update_threads = 3",
+            "learner.update_threads",
+        ),
     ] {
         let text = antmaze_u_text().replace(from, to);
         assert_ne!(text, antmaze_u_text(), "{from} not in the file");

@@ -10,7 +10,7 @@
 //! ```
 
 use csr_agent::AgentError;
-use csr_agent::representation::Representation;
+use csr_agent::subgoal_space::SubgoalEncoder;
 use csr_agent::td3::Batch as Td3Batch;
 use rand::Rng;
 
@@ -37,12 +37,12 @@ impl LowLevelBatch {
         }
     }
 
-    /// Samples `size` transitions from `replay` and relabels them with `representation`'s
-    /// current `phi_c` (see the module docs).
+    /// Samples `size` transitions from `replay` and relabels them with `subgoals` (the
+    /// learner's current `phi_c`, see the module docs).
     pub fn sample(
         &mut self,
         replay: &ReplayBuffer,
-        representation: &Representation,
+        subgoals: &SubgoalEncoder,
         size: usize,
         rng: &mut impl Rng,
     ) -> Result<(), AgentError> {
@@ -50,8 +50,8 @@ impl LowLevelBatch {
             .sample_into(size, rng, &mut self.raw)
             .map_err(|e| AgentError::Shape(e.to_string()))?;
         let obs_dim = replay.spec().obs_dim;
-        let z = representation.encode_subgoals(&self.raw.obs)?;
-        let z_next = representation.encode_subgoals(&self.raw.next_obs)?;
+        let z = subgoals.encode(&self.raw.obs)?;
+        let z_next = subgoals.encode(&self.raw.next_obs)?;
         let k = self.subgoal_dim;
         self.next_subgoal.clear();
         for (row, reward) in self.raw.reward.iter_mut().enumerate() {
@@ -92,6 +92,7 @@ mod tests {
     use super::*;
     use crate::replay::{ReplaySpec, Transition};
     use csr_agent::device::Backend;
+    use csr_agent::representation::Representation;
     use csr_config::{RepresentationConfig, SubgoalSpace};
     use rand::SeedableRng;
     use rand::rngs::StdRng;
@@ -124,7 +125,8 @@ mod tests {
         });
         let mut batch = LowLevelBatch::new(&spec);
         let mut rng = StdRng::seed_from_u64(0);
-        batch.sample(&replay, &representation, 3, &mut rng).unwrap();
+        let subgoals = representation.subgoal_encoder();
+        batch.sample(&replay, &subgoals, 3, &mut rng).unwrap();
         let td3 = batch.td3();
         assert_eq!(td3.reward.len(), 3);
         for row in 0..3 {

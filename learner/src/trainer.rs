@@ -10,7 +10,7 @@ use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::state::{self, RngState, TrainingRng};
-use csr_agent::td3::{ActionBounds, Batch as Td3Batch, Td3};
+use csr_agent::td3::{ActionBounds, PolicyNet, Td3};
 use csr_config::{Config, IntrinsicReward};
 use csr_protocol::{Bundle, Shapes};
 use csr_tasks::TaskName;
@@ -19,14 +19,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::LearnerError;
 use crate::assembly::Episode;
-use crate::diagnostics::{SubgoalStats, affine_r2};
-use crate::hierarchy::LowLevelBatch;
-use crate::intrinsic;
+use crate::diagnostics::SubgoalStats;
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::rate_limiter::{RateLimit, RateLimiter};
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
 use crate::transitions::{HighLevelRule, Hindsight, push_high_level, push_low_level};
+
+mod low_level;
+mod subgoal_learner;
+
+use low_level::LowLevelLearner;
+use subgoal_learner::{SubgoalLearner, SubgoalWork};
 
 /// Losses and counts of one update round, for the metrics (`losses/...`).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -106,32 +110,12 @@ impl Mean {
 pub struct Trainer {
     config: Config,
     shapes: Shapes,
-    low: Td3,
-    high: Td3,
-    representation: Representation,
-    rnd: Rnd,
-    counts: VisitCounts,
-    /// The segment layout the high-level replay keeps, when the correction or the recomputed
-    /// intrinsic reward needs it.
-    segment: Option<Segment>,
-    /// Whether the high level's r_int is recomputed at sample time ([`crate::intrinsic`]).
-    recompute_intrinsic: bool,
-    /// HIRO's relabelling of high-level actions, when `hierarchy.off_policy_correction` is on.
-    correction: Option<OffPolicyCorrection>,
-    /// Hindsight goals for the high level, when `hierarchy.hindsight_goals` > 0.
-    hindsight: Option<Hindsight>,
-    low_replay: ReplayBuffer,
-    high_replay: ReplayBuffer,
-    store: EpisodeStore,
+    /// The low-level TD3, its replay and the `phi_c` snapshot its rewards are relabelled with.
+    low: LowLevelLearner,
+    /// The high-level TD3, the representation, RND, the counts and the episode store.
+    subgoals: SubgoalLearner,
     rate: RateLimiter,
     high_schedule: HighLevelSchedule,
-    rng: TrainingRng,
-    low_batch: LowLevelBatch,
-    high_batch: Batch,
-    /// How the subgoals of the episodes since the last representation round fared.
-    subgoal_stats: SubgoalStats,
-    /// Whether observations start with the robot's xy (maze tasks), for the phi_c-xy R^2.
-    observes_xy: bool,
     episodes: u64,
     version: u64,
     /// Drawn when the trainer is built (a restored one draws a new one): the bundles'
@@ -170,12 +154,6 @@ impl Trainer {
                 obs_dim: obs,
                 action_dim: act,
             });
-        let correction = segment
-            .filter(|_| config.hierarchy.off_policy_correction)
-            .map(|segment| {
-                let candidates = config.hierarchy.correction_candidates;
-                OffPolicyCorrection::new(segment, candidates, range, low_bounds.clone())
-            });
         let high_spec = ReplaySpec {
             obs_dim: obs + goal,
             action_dim: sub,
@@ -198,44 +176,61 @@ impl Trainer {
             warmup_steps: config.td3.warmup_steps,
         })
         .map_err(|e| AgentError::Shape(e.to_string()))?;
+        let low_td3 = Td3::new(obs + sub, low_bounds.clone(), &config.td3, backend, seed)
+            .with_discount(config.td3.low_discount);
+        let correction = match segment.filter(|_| config.hierarchy.off_policy_correction) {
+            Some(segment) => {
+                let candidates = config.hierarchy.correction_candidates;
+                let correction = OffPolicyCorrection::new(segment, candidates, range, low_bounds);
+                Some((correction, low_policy_copy(&low_td3)?))
+            }
+            None => None,
+        };
+        let representation = Representation::new(
+            &config.representation,
+            config.hierarchy.subgoal_interval,
+            obs,
+            act,
+            backend,
+            seed + 2,
+        );
         Ok(Self {
-            low: Td3::new(obs + sub, low_bounds, &config.td3, backend, seed)
-                .with_discount(config.td3.low_discount),
-            high: Td3::new(
-                obs + goal,
-                ActionBounds::symmetric(sub, range),
-                &config.td3,
-                backend,
-                seed + 1,
-            )
-            .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
-            representation: Representation::new(
-                &config.representation,
-                config.hierarchy.subgoal_interval,
-                obs,
-                act,
-                backend,
-                seed + 2,
-            ),
-            rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
-            counts: VisitCounts::new(sub, config.exploration.count_cell_size),
-            segment,
-            recompute_intrinsic,
-            correction,
-            hindsight,
-            low_batch: LowLevelBatch::new(&low_spec),
-            subgoal_stats: SubgoalStats::default(),
-            observes_xy: shapes
-                .task
-                .parse::<TaskName>()
-                .is_ok_and(|task| task.maze().is_some()),
-            high_batch: Batch::new(&high_spec),
-            low_replay: ReplayBuffer::new(low_spec),
-            high_replay: ReplayBuffer::new(high_spec),
-            store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
+            low: LowLevelLearner {
+                td3: low_td3,
+                replay: ReplayBuffer::new(low_spec),
+                subgoals: representation.subgoal_encoder(),
+                rng: TrainingRng::seed_from_u64(seed + 5),
+            },
+            subgoals: SubgoalLearner {
+                obs_dim: obs,
+                td3: Td3::new(
+                    obs + goal,
+                    ActionBounds::symmetric(sub, range),
+                    &config.td3,
+                    backend,
+                    seed + 1,
+                )
+                .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
+                batch: Batch::new(&high_spec),
+                replay: ReplayBuffer::new(high_spec),
+                representation,
+                rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
+                counts: VisitCounts::new(sub, config.exploration.count_cell_size),
+                store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
+                segment,
+                recompute_intrinsic,
+                correction,
+                hindsight,
+                subgoal_stats: SubgoalStats::default(),
+                observes_xy: shapes
+                    .task
+                    .parse::<TaskName>()
+                    .is_ok_and(|task| task.maze().is_some()),
+                rng: TrainingRng::seed_from_u64(seed + 4),
+                config: config.clone(),
+            },
             rate,
             high_schedule: HighLevelSchedule::default(),
-            rng: TrainingRng::seed_from_u64(seed + 4),
             episodes: 0,
             version: 0,
             instance: rand::random(),
@@ -276,32 +271,36 @@ impl Trainer {
 
     /// Sizes of the low- and high-level replay buffers.
     pub fn replay_sizes(&self) -> (usize, usize) {
-        (self.low_replay.len(), self.high_replay.len())
+        (self.low.replay.len(), self.subgoals.replay.len())
     }
 
     /// Stores a finished episode (Algorithm 1, lines 8, 12 and 14): both replay buffers, the
     /// representation's episode store, and the visit counts under the current `phi_c`.
     pub fn ingest(&mut self, episode: &Episode) -> Result<(), AgentError> {
-        push_low_level(episode, &mut self.low_replay);
-        let intrinsic_weight = if self.recompute_intrinsic {
+        push_low_level(episode, &mut self.low.replay);
+        let upper = &mut self.subgoals;
+        let intrinsic_weight = if upper.recompute_intrinsic {
             0.0
         } else {
             self.config.exploration.intrinsic_reward_scale
         };
         let rule = HighLevelRule {
             obs_dim: self.shapes.obs_dim,
-            segment: self.segment.as_ref(),
+            segment: upper.segment.as_ref(),
             intrinsic_weight,
-            hindsight: self.hindsight,
+            hindsight: upper.hindsight,
             segment_cost: self.config.hierarchy.segment_cost,
         };
-        push_high_level(episode, &rule, &mut self.rng, &mut self.high_replay);
-        let z = self.representation.encode_subgoals(&episode.observations)?;
+        push_high_level(episode, &rule, &mut upper.rng, &mut upper.replay);
+        let z = upper
+            .representation
+            .encode_subgoals(&episode.observations)?;
         let dim = self.shapes.subgoal_dim;
-        self.counts.record_rows(&z[dim..]);
-        self.subgoal_stats
+        upper.counts.record_rows(&z[dim..]);
+        upper
+            .subgoal_stats
             .add_episode(episode, &z, dim, self.config.hierarchy.subgoal_range);
-        self.store.push(StoredEpisode {
+        upper.store.push(StoredEpisode {
             observations: episode.observations.clone(),
             actions: episode.actions.clone(),
         });
@@ -312,172 +311,65 @@ impl Trainer {
 
     /// The updates due after an episode (Algorithm 1, lines 16-22): the TD3 updates the rate
     /// limiter owes (high level in proportion `high_updates_per_step / low_updates_per_step`,
-    /// [`HighLevelSchedule`]),
-    /// the representation every `f` episodes (then the counts follow `phi_c`), RND every
-    /// `f_R` episodes. Bumps the version when any weight changed.
+    /// [`HighLevelSchedule`]), the representation every `f` episodes (then the counts follow
+    /// `phi_c`), RND every `f_R` episodes. Bumps the version when any weight changed.
+    ///
+    /// With `learner.update_threads = 2` the low-level updates run on this thread (their
+    /// batches sampled ahead on another) while the high level, the representation and RND run
+    /// on a third; the two sides share no state, and hand over at the end of the round: the
+    /// low level then relabels with the new `phi_c`, the correction asks the new low-level
+    /// policy. With 1 thread the same work runs in order here, to the same weights.
     pub fn train_round(&mut self) -> Result<RoundReport, AgentError> {
-        let mut report = RoundReport::default();
         let owed = self.rate.updates_owed();
         let td3 = &self.config.td3;
-        let high_owed = self.high_schedule.owed(owed, td3);
+        let work = SubgoalWork {
+            high_updates: self.high_schedule.owed(owed, td3),
+            representation: self
+                .episodes
+                .is_multiple_of(self.config.representation.update_every_episodes),
+            rnd: self
+                .episodes
+                .is_multiple_of(self.config.exploration.rnd_update_every_episodes),
+        };
         let batch_size = td3.batch_size;
-        let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
-        if owed > 0 && !self.low_replay.is_empty() {
-            for _ in 0..owed {
-                self.low_batch.sample(
-                    &self.low_replay,
-                    &self.representation,
-                    batch_size,
-                    &mut self.rng,
-                )?;
-                let losses = self.low.update(&self.low_batch.td3())?;
-                critic.add(losses.critic_loss);
-                q.add(losses.q_mean);
-                losses.actor_loss.into_iter().for_each(|l| actor.add(l));
-            }
-            self.rate.record_updates(owed);
-            report.low_updates = owed;
-            critic.push_to("low_critic_loss", &mut report.losses);
-            actor.push_to("low_actor_loss", &mut report.losses);
-            q.push_to("low_q_values", &mut report.losses);
+        let low_updates = if self.low.replay.is_empty() { 0 } else { owed };
+        let (low, upper) = (&mut self.low, &mut self.subgoals);
+        let (low_losses, round) = if self.config.learner.update_threads > 1 {
+            std::thread::scope(|scope| {
+                let upper = scope.spawn(|| upper.train(work));
+                let low_losses = low.train(low_updates, batch_size, true);
+                let round = upper
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                (low_losses, round)
+            })
+        } else {
+            (low.train(low_updates, batch_size, false), upper.train(work))
+        };
+        let (mut losses, round) = (low_losses?, round?);
+        self.rate.record_updates(low_updates);
+        losses.extend(round.losses);
+        // The hand-over: what the next round's two sides see of each other.
+        if round.representation_updated {
+            self.low.subgoals = self.subgoals.representation.subgoal_encoder();
         }
-        let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
-        let mut intrinsic = Mean::default();
-        let mut relabelled = 0;
-        if high_owed > 0 && !self.high_replay.is_empty() {
-            for _ in 0..high_owed {
-                self.high_replay
-                    .sample_into(batch_size, &mut self.rng, &mut self.high_batch)
-                    .expect("the buffer is not empty");
-                if let (true, Some(segment)) = (self.recompute_intrinsic, &self.segment) {
-                    let (representation, rnd) = (&self.representation, &self.rnd);
-                    intrinsic.add(intrinsic::add_recomputed(
-                        &mut self.high_batch,
-                        segment,
-                        self.config.exploration.intrinsic_reward_scale,
-                        |states| representation.encode_subgoals(states),
-                        |z| rnd.intrinsic_reward(z),
-                    )?);
-                }
-                if let Some(correction) = &self.correction {
-                    let (representation, low) = (&self.representation, &self.low);
-                    relabelled += correction.relabel(
-                        &mut self.high_batch,
-                        |states| representation.encode_subgoals(states),
-                        |inputs| low.act_batch(inputs),
-                        &mut self.rng,
-                    )?;
-                }
-                let b = &self.high_batch;
-                let losses = self.high.update(&Td3Batch {
-                    obs: &b.obs,
-                    action: &b.action,
-                    reward: &b.reward,
-                    next_obs: &b.next_obs,
-                    done: &b.done,
-                })?;
-                critic.add(losses.critic_loss);
-                q.add(losses.q_mean);
-                losses.actor_loss.into_iter().for_each(|l| actor.add(l));
-            }
-            report.high_updates = high_owed;
-            if self.correction.is_some() {
-                let share = relabelled as f32 / (high_owed as usize * batch_size) as f32;
-                report.losses.push(("high_relabelled_fraction", share));
-            }
-            intrinsic.push_to("high_recomputed_intrinsic", &mut report.losses);
-            critic.push_to("high_critic_loss", &mut report.losses);
-            actor.push_to("high_actor_loss", &mut report.losses);
-            q.push_to("high_q_values", &mut report.losses);
+        if let Some((_, low_policy)) = &mut self.subgoals.correction
+            && low_updates > 0
+        {
+            low_policy.load(&self.low.td3.actor_bytes()?)?;
         }
-
-        let representation_due = self
-            .episodes
-            .is_multiple_of(self.config.representation.update_every_episodes);
-        if representation_due && !self.store.is_empty() {
-            self.update_representation(&mut report)?;
-        }
-        let rnd_due = self
-            .episodes
-            .is_multiple_of(self.config.exploration.rnd_update_every_episodes);
-        if rnd_due && self.config.exploration.rnd && !self.store.is_empty() {
-            self.update_rnd(&mut report)?;
-        }
+        let report = RoundReport {
+            low_updates,
+            high_updates: round.high_updates,
+            losses,
+            representation_updated: round.representation_updated,
+            rnd_updated: round.rnd_updated,
+            diagnostics: round.diagnostics,
+        };
         if report.changed_weights() {
             self.version += 1;
         }
         Ok(report)
-    }
-
-    /// Line 18: `updates_per_round` steps on `L_repr` (eq. 10), then the counts follow phi_c.
-    fn update_representation(&mut self, report: &mut RoundReport) -> Result<(), AgentError> {
-        self.representation
-            .begin_round(&self.store, &mut self.rng)?;
-        let mut terms: [Mean; 5] = Default::default();
-        for _ in 0..self.config.representation.updates_per_round {
-            let Some(batch) = self.representation.sample_batch(&self.store, &mut self.rng) else {
-                break;
-            };
-            let losses = self.representation.update(&batch)?;
-            let values = [
-                losses.reconstruction,
-                losses.dynamics,
-                losses.nce,
-                losses.stability,
-                Some(losses.total),
-            ];
-            for (mean, value) in terms.iter_mut().zip(values) {
-                value.into_iter().for_each(|v| mean.add(v));
-            }
-        }
-        for (mean, key) in
-            terms
-                .iter()
-                .zip(["rec_loss", "dyn_loss", "nce_loss", "stb_loss", "repr_loss"])
-        {
-            mean.push_to(key, &mut report.losses);
-        }
-        let exploration = &self.config.exploration;
-        let (representation, store) = (&self.representation, &self.store);
-        self.counts
-            .refresh(exploration.count_staleness, exploration.count_decay, || {
-                representation.embed_visited(store)
-            });
-        report.representation_updated = true;
-        self.subgoal_stats.drain_into(&mut report.diagnostics);
-        if self.observes_xy {
-            let states = self
-                .store
-                .sample_transitions(DIAGNOSTIC_STATES, &mut self.rng)
-                .observations;
-            let z = self.representation.encode_causal(&states)?;
-            let xy = csr_agent::subgoal_space::xy_rows(&states, self.shapes.obs_dim)?;
-            let dim = self.config.representation.causal_dim;
-            for (term, r2) in [
-                ("phi_to_xy_r2", affine_r2(&z, dim, &xy, 2)),
-                ("xy_to_phi_r2", affine_r2(&xy, 2, &z, dim)),
-            ] {
-                r2.into_iter()
-                    .for_each(|r2| report.diagnostics.push((term, r2 as f32)));
-            }
-        }
-        Ok(())
-    }
-
-    /// Line 21: `rnd_updates_per_round` steps on `L_rnd` (eq. 12) over stored states.
-    fn update_rnd(&mut self, report: &mut RoundReport) -> Result<(), AgentError> {
-        let mut mean = Mean::default();
-        let batch_size = self.config.representation.batch_size;
-        for _ in 0..self.config.exploration.rnd_updates_per_round {
-            let states = self.store.sample_transitions(batch_size, &mut self.rng);
-            let z = self
-                .representation
-                .encode_subgoals(&states.next_observations)?;
-            mean.add(self.rnd.update(&z)?);
-        }
-        mean.push_to("rnd_loss", &mut report.losses);
-        report.rnd_updated = true;
-        Ok(())
     }
 
     /// The weights and counts actors need, stamped with the current version.
@@ -486,14 +378,19 @@ impl Trainer {
             version: self.version,
             learner_instance: self.instance,
             shapes: self.shapes.clone(),
-            low_actor: self.low.actor_bytes()?,
-            high_actor: self.high.actor_bytes()?,
-            causal_encoder: self.representation.causal_encoder_bytes()?,
-            rnd_predictor: self.rnd.predictor_bytes()?,
-            rnd_target: self.rnd.target_bytes()?,
-            counts: counts_to_wire(&self.counts.snapshot()),
+            low_actor: self.low.td3.actor_bytes()?,
+            high_actor: self.subgoals.td3.actor_bytes()?,
+            causal_encoder: self.subgoals.representation.causal_encoder_bytes()?,
+            rnd_predictor: self.subgoals.rnd.predictor_bytes()?,
+            rnd_target: self.subgoals.rnd.target_bytes()?,
+            counts: counts_to_wire(&self.subgoals.counts.snapshot()),
         })
     }
+}
+
+/// A copy of `td3`'s current policy, for HIRO's correction on the other thread.
+fn low_policy_copy(td3: &Td3) -> Result<PolicyNet, AgentError> {
+    PolicyNet::from_bytes(td3.spec().clone(), &td3.actor_bytes()?, Backend::default())
 }
 
 /// The wire form of the visit counts (the actors' `counts_from_wire` is the inverse).
@@ -512,20 +409,32 @@ fn counts_to_wire(snapshot: &csr_agent::counts::CountSnapshot) -> csr_protocol::
 impl Trainer {
     /// Every network's weights as `(file name, burnpack bytes)`, for a checkpoint.
     pub fn network_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
-        let (encoders, dynamics) = self.representation.to_bytes()?;
+        let (encoders, dynamics) = self.subgoals.representation.to_bytes()?;
         Ok(vec![
-            (checkpoint_files::LOW_ACTOR, self.low.actor_bytes()?),
-            (checkpoint_files::LOW_CRITIC, self.low.critic_bytes()?),
-            (checkpoint_files::HIGH_ACTOR, self.high.actor_bytes()?),
-            (checkpoint_files::HIGH_CRITIC, self.high.critic_bytes()?),
+            (checkpoint_files::LOW_ACTOR, self.low.td3.actor_bytes()?),
+            (checkpoint_files::LOW_CRITIC, self.low.td3.critic_bytes()?),
+            (
+                checkpoint_files::HIGH_ACTOR,
+                self.subgoals.td3.actor_bytes()?,
+            ),
+            (
+                checkpoint_files::HIGH_CRITIC,
+                self.subgoals.td3.critic_bytes()?,
+            ),
             (
                 checkpoint_files::CAUSAL_ENCODER,
-                self.representation.causal_encoder_bytes()?,
+                self.subgoals.representation.causal_encoder_bytes()?,
             ),
             (checkpoint_files::REPRESENTATION, encoders),
             (checkpoint_files::DYNAMICS, dynamics),
-            (checkpoint_files::RND_PREDICTOR, self.rnd.predictor_bytes()?),
-            (checkpoint_files::RND_TARGET, self.rnd.target_bytes()?),
+            (
+                checkpoint_files::RND_PREDICTOR,
+                self.subgoals.rnd.predictor_bytes()?,
+            ),
+            (
+                checkpoint_files::RND_TARGET,
+                self.subgoals.rnd.target_bytes()?,
+            ),
         ])
     }
 }
@@ -549,7 +458,10 @@ struct LearnerState {
     env_steps: u64,
     updates: u64,
     high_schedule: HighLevelSchedule,
+    /// The high level's, the representation's and RND's sampling.
     rng: RngState,
+    /// The low level's batch sampling.
+    low_rng: RngState,
     /// Sorted by cell, so equal counts give equal bytes.
     counts: CountSnapshot,
 }
@@ -568,20 +480,24 @@ impl Trainer {
             env_steps: self.rate.env_steps(),
             updates: self.rate.updates(),
             high_schedule: self.high_schedule,
-            rng: RngState::of(&self.rng),
-            counts: self.counts.snapshot(),
+            rng: RngState::of(&self.subgoals.rng),
+            low_rng: RngState::of(&self.low.rng),
+            counts: self.subgoals.counts.snapshot(),
         })?;
         Ok(vec![
-            (state_files::LOW_TD3, self.low.state_bytes()?),
-            (state_files::HIGH_TD3, self.high.state_bytes()?),
+            (state_files::LOW_TD3, self.low.td3.state_bytes()?),
+            (state_files::HIGH_TD3, self.subgoals.td3.state_bytes()?),
             (
                 state_files::REPRESENTATION,
-                self.representation.state_bytes()?,
+                self.subgoals.representation.state_bytes()?,
             ),
-            (state_files::RND, self.rnd.state_bytes()?),
-            (state_files::LOW_REPLAY, self.low_replay.to_bytes()),
-            (state_files::HIGH_REPLAY, self.high_replay.to_bytes()),
-            (state_files::EPISODE_STORE, self.store.state_bytes()?),
+            (state_files::RND, self.subgoals.rnd.state_bytes()?),
+            (state_files::LOW_REPLAY, self.low.replay.to_bytes()),
+            (state_files::HIGH_REPLAY, self.subgoals.replay.to_bytes()),
+            (
+                state_files::EPISODE_STORE,
+                self.subgoals.store.state_bytes()?,
+            ),
             (state_files::LEARNER, learner),
         ])
     }
@@ -612,20 +528,26 @@ impl Trainer {
         };
         use state_files::*;
         self.low
+            .td3
             .load_state_bytes(&file(LOW_TD3))
             .map_err(at(LOW_TD3))?;
-        self.high
+        self.subgoals
+            .td3
             .load_state_bytes(&file(HIGH_TD3))
             .map_err(at(HIGH_TD3))?;
-        self.representation
+        self.subgoals
+            .representation
             .load_state_bytes(&file(REPRESENTATION))
             .map_err(at(REPRESENTATION))?;
-        self.rnd.load_state_bytes(&file(RND)).map_err(at(RND))?;
-        self.low_replay =
-            replay(file(LOW_REPLAY), &self.low_replay.spec().clone()).map_err(at(LOW_REPLAY))?;
-        self.high_replay =
-            replay(file(HIGH_REPLAY), &self.high_replay.spec().clone()).map_err(at(HIGH_REPLAY))?;
-        self.store = EpisodeStore::from_state_bytes(
+        self.subgoals
+            .rnd
+            .load_state_bytes(&file(RND))
+            .map_err(at(RND))?;
+        self.low.replay =
+            replay(file(LOW_REPLAY), &self.low.replay.spec().clone()).map_err(at(LOW_REPLAY))?;
+        self.subgoals.replay = replay(file(HIGH_REPLAY), &self.subgoals.replay.spec().clone())
+            .map_err(at(HIGH_REPLAY))?;
+        self.subgoals.store = EpisodeStore::from_state_bytes(
             &file(EPISODE_STORE),
             self.shapes.obs_dim,
             self.shapes.action_dim,
@@ -634,7 +556,7 @@ impl Trainer {
         .map_err(at(EPISODE_STORE))?;
         let saved: LearnerState =
             state::decode(&file(LEARNER), "learner state").map_err(at(LEARNER))?;
-        let (dim, cell_size) = (self.counts.dim(), self.counts.cell_size());
+        let (dim, cell_size) = (self.subgoals.counts.dim(), self.subgoals.counts.cell_size());
         let cells_fit = saved.counts.cells.iter().all(|(cell, _)| cell.len() == dim);
         if (saved.counts.dim, saved.counts.cell_size) != (dim, cell_size) || !cells_fit {
             return Err(at(LEARNER)(AgentError::CorruptState(format!(
@@ -647,9 +569,15 @@ impl Trainer {
         self.rate.record_env_steps(saved.env_steps);
         self.rate.record_updates(saved.updates);
         self.high_schedule = saved.high_schedule;
-        self.rng = saved.rng.restore();
-        self.counts = VisitCounts::new(dim, cell_size);
-        self.counts.merge(&saved.counts);
+        self.subgoals.rng = saved.rng.restore();
+        self.low.rng = saved.low_rng.restore();
+        self.subgoals.counts = VisitCounts::new(dim, cell_size);
+        self.subgoals.counts.merge(&saved.counts);
+        // What each side keeps of the other, as at the end of the saved round.
+        self.low.subgoals = self.subgoals.representation.subgoal_encoder();
+        if let Some((_, low_policy)) = &mut self.subgoals.correction {
+            *low_policy = low_policy_copy(&self.low.td3).map_err(at(LOW_TD3))?;
+        }
         Ok(())
     }
 }
@@ -777,6 +705,18 @@ pub(crate) mod tests {
         (config, shapes)
     }
 
+    /// [`small_run`] in which every component trains within a few episodes: the
+    /// representation and RND every 2.
+    fn every_part_trains() -> (Config, Shapes) {
+        let (mut config, shapes) = small_run();
+        config.representation.update_every_episodes = 2;
+        config.representation.updates_per_round = 2;
+        config.representation.batch_size = 8;
+        config.exploration.rnd_update_every_episodes = 2;
+        config.exploration.rnd_updates_per_round = 2;
+        (config, shapes)
+    }
+
     #[test]
     fn high_level_updates_carry_their_fractions_over() {
         let td3 = csr_config::Td3Config {
@@ -823,7 +763,7 @@ pub(crate) mod tests {
         config.hierarchy.off_policy_correction = true;
         let mut trainer = Trainer::new(&config, shapes).unwrap();
         assert_eq!(
-            trainer.high_replay.spec().extra_dim,
+            trainer.subgoals.replay.spec().extra_dim,
             1 + H * (4 + 2),
             "segments are kept"
         );
@@ -845,18 +785,48 @@ pub(crate) mod tests {
         config.hierarchy.off_policy_correction = false;
         let shapes = trainer.shapes().clone();
         let plain = Trainer::new(&config, shapes).unwrap();
-        assert_eq!(plain.high_replay.spec().extra_dim, 0);
+        assert_eq!(plain.subgoals.replay.spec().extra_dim, 0);
+    }
+
+    #[test]
+    fn two_update_threads_train_exactly_as_one() {
+        // The correction and the recomputed intrinsic reward on: both read across the sides.
+        let (mut config, shapes) = every_part_trains();
+        config.exploration.intrinsic_reward = IntrinsicReward::Recomputed;
+        config.hierarchy.off_policy_correction = true;
+        config.learner.update_threads = 1;
+        let one = Trainer::new(&config, shapes.clone()).unwrap();
+        // The same start (initial weights come from a device seed other tests share).
+        let files: HashMap<&str, Vec<u8>> = one.state_files().unwrap().into_iter().collect();
+        config.learner.update_threads = 2;
+        let two = Trainer::restore(&config, shapes, |name| files[name].clone())
+            .unwrap()
+            .unwrap();
+        let mut trainers = [one, two];
+        let mut low_updates = 0;
+        for id in 0..6 {
+            let [one, two] = &mut trainers;
+            one.ingest(&episode(id)).unwrap();
+            two.ingest(&episode(id)).unwrap();
+            let report = one.train_round().unwrap();
+            assert_eq!(
+                report,
+                two.train_round().unwrap(),
+                "round after episode {id}"
+            );
+            low_updates += report.low_updates;
+        }
+        let [one, two] = &trainers;
+        // One low-level update per env step (no warm-up), as the rate limiter owes.
+        assert_eq!(low_updates, 6 * STEPS as u64);
+        assert_eq!(two.rate().updates(), one.rate().updates());
+        assert!(one.network_files().unwrap() == two.network_files().unwrap());
+        assert!(one.bundle().unwrap().low_actor == two.bundle().unwrap().low_actor);
     }
 
     #[test]
     fn a_restored_trainer_goes_on_exactly_as_the_saved_one() {
-        // Every component trains within a few episodes: representation and RND every 2.
-        let (mut config, shapes) = small_run();
-        config.representation.update_every_episodes = 2;
-        config.representation.updates_per_round = 2;
-        config.representation.batch_size = 8;
-        config.exploration.rnd_update_every_episodes = 2;
-        config.exploration.rnd_updates_per_round = 2;
+        let (config, shapes) = every_part_trains();
         let mut saved = Trainer::new(&config, shapes.clone()).unwrap();
         for id in 0..4 {
             saved.ingest(&episode(id)).unwrap();
@@ -885,7 +855,8 @@ pub(crate) mod tests {
         // their byte order follows a hash map).
         assert!(saved.network_files().unwrap() == restored.network_files().unwrap());
         assert!(
-            saved.low_replay == restored.low_replay && saved.high_replay == restored.high_replay
+            saved.low.replay == restored.low.replay
+                && saved.subgoals.replay == restored.subgoals.replay
         );
 
         // Another trainer's state of other shapes is refused naming the file.

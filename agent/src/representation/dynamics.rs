@@ -21,8 +21,9 @@
 //! one matrix across its whole input, which is the wrong structure here).
 
 use burn::module::{Initializer, Module, Param};
-use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::tensor::activation::relu;
+use burn::nn::Linear;
+use burn::nn::attention::{MultiHeadAttention, MultiHeadAttentionConfig};
+use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 use csr_config::RepresentationConfig;
 
@@ -138,6 +139,15 @@ impl LatentDynamics {
 
     /// The next-step Gaussian of every latent dimension.
     ///
+    /// The same function as embedding every token, running burn's `MultiHeadAttention` on
+    /// them with the mask and reading the latent tokens out (the test keeps that form as the
+    /// reference), in fewer multiplications: a token's embedding enters the attention only
+    /// through linear maps, so each token's embedding matrix is multiplied into the query,
+    /// key and value projections once per call (`[hidden, width]` per token instead of
+    /// `[width, width]` per token and sample), and the output projection and residual into
+    /// the read-out heads; queries and read-outs are computed for the latent tokens only,
+    /// the only ones read. About a third of the multiply-adds of the plain form.
+    ///
     /// # Shapes
     /// - `z_c`: `[batch, causal_dim]`
     /// - `z_nc`: `[batch, non_causal_dim]`
@@ -151,23 +161,125 @@ impl LatentDynamics {
     ) -> DynamicsPrediction {
         let [batch, _] = z_c.dims();
         let (tokens, latent) = (self.tokens(), self.causal_dim + self.non_causal_dim);
+        let attention = &self.attention;
+        let (heads, head_dim) = (attention.n_heads, attention.d_k);
+        let width = heads * head_dim;
         let device = z_c.device();
-        // one scalar per token: [tokens, batch, 1]
+        // one scalar per token -> its hidden embedding: [tokens, batch, token_hidden]
         let x = Tensor::cat(vec![z_c, z_nc, action], 1)
             .transpose()
             .unsqueeze_dim::<3>(2);
-        // per-token embedding MLP: [tokens, batch, width] -> [batch, tokens, width]
-        let embedded = self
-            .embed_out
-            .forward(relu(self.embed_hidden.forward(x)))
-            .swap_dims(0, 1);
-        // one self-attention block, masked by eq. (3), with a residual
-        let mut input = MhaInput::self_attn(embedded.clone());
+        let hidden = relu(self.embed_hidden.forward(x));
+        let hidden_dim = hidden.dims()[2];
+        let latent_hidden = hidden.clone().narrow(0, 0, latent);
+        // e_t = h_t W2_t + b2_t for token t; e_t P + p = h_t (W2_t P) + (b2_t P + p).
+        let (embed_weight, embed_bias) = (self.embed_out.weight.val(), self.embed_out.bias.val());
+        let fold = |linear: &Linear, count: usize| {
+            let weight = linear.weight.val();
+            let matrix = embed_weight
+                .clone()
+                .narrow(0, 0, count)
+                .reshape([count * hidden_dim, width])
+                .matmul(weight.clone())
+                .reshape([count, hidden_dim, width]);
+            let mut offset = embed_bias
+                .clone()
+                .narrow(0, 0, count)
+                .reshape([count, width])
+                .matmul(weight);
+            if let Some(bias) = &linear.bias {
+                offset = offset + bias.val().unsqueeze_dim::<2>(0);
+            }
+            (matrix, offset.unsqueeze_dim::<3>(1))
+        };
+        // [count, batch, width] -> [batch, heads, count, head_dim]
+        let split = |x: Tensor<3>, count: usize| {
+            x.reshape([count, batch, heads, head_dim])
+                .permute([1, 2, 0, 3])
+        };
+        let project = |linear: &Linear, input: Tensor<3>, count: usize| {
+            let (matrix, offset) = fold(linear, count);
+            split(input.matmul(matrix) + offset, count)
+        };
+        let query = project(&attention.query, latent_hidden.clone(), latent);
+        let key = project(&attention.key, hidden.clone(), tokens);
+        let value = project(&attention.value, hidden, tokens);
+        // scores [batch, heads, latent, tokens], eq. (3)'s mask, softmax over keys
+        let mut scores = query.matmul(key.swap_dims(2, 3)) / (head_dim as f32).sqrt();
         if let Some(mask) = self.mask(&device) {
+            let blocked = mask.narrow(0, 0, latent).float() * MASKED_SCORE;
+            scores = scores + blocked.unsqueeze_dim::<3>(0).unsqueeze_dim::<4>(0);
+        }
+        let context = softmax(scores, 3)
+            .matmul(value)
+            .permute([2, 0, 1, 3])
+            .reshape([latent, batch, width]);
+        // heads G (mu, log sigma) on a_t = e_t + c_t O + o:
+        // a_t G_t + g_t = h_t (W2_t G_t) + c_t (O G_t) + (b2_t + o) G_t + g_t
+        let read_weight = Tensor::cat(
+            vec![self.mu_head.weight.val(), self.log_sigma_head.weight.val()],
+            2,
+        ); // [latent, width, 2]
+        let read_bias = Tensor::cat(
+            vec![self.mu_head.bias.val(), self.log_sigma_head.bias.val()],
+            2,
+        ); // [latent, 1, 2]
+        let output = &attention.output;
+        let through_output = output
+            .weight
+            .val()
+            .unsqueeze_dim::<3>(0)
+            .matmul(read_weight.clone()); // [latent, width, 2]
+        let mut residual_bias = embed_bias.narrow(0, 0, latent);
+        if let Some(bias) = &output.bias {
+            residual_bias = residual_bias + bias.val().unsqueeze_dim::<2>(0).unsqueeze_dim::<3>(0);
+        }
+        let read = latent_hidden.matmul(
+            embed_weight
+                .narrow(0, 0, latent)
+                .matmul(read_weight.clone()),
+        ) + context.matmul(through_output)
+            + residual_bias.matmul(read_weight)
+            + read_bias; // [latent, batch, 2]
+        let head = |i: usize| read.clone().narrow(2, i, 1).squeeze_dim::<2>(2).transpose();
+        DynamicsPrediction {
+            mu: head(0),
+            log_sigma: head(1).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::attention::MhaInput;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    /// The plain form of [`LatentDynamics::forward`]: every token embedded, burn's
+    /// `MultiHeadAttention` over all of them with the eq. (3) mask, a residual, per-token
+    /// read-out heads.
+    fn reference_forward(
+        model: &LatentDynamics,
+        z_c: Tensor<2>,
+        z_nc: Tensor<2>,
+        action: Tensor<2>,
+    ) -> DynamicsPrediction {
+        let [batch, _] = z_c.dims();
+        let (tokens, latent) = (model.tokens(), model.causal_dim + model.non_causal_dim);
+        let device = z_c.device();
+        let x = Tensor::cat(vec![z_c, z_nc, action], 1)
+            .transpose()
+            .unsqueeze_dim::<3>(2);
+        let embedded = model
+            .embed_out
+            .forward(relu(model.embed_hidden.forward(x)))
+            .swap_dims(0, 1);
+        let mut input = MhaInput::self_attn(embedded.clone());
+        if let Some(mask) = model.mask(&device) {
             input = input.mask_attn(mask.unsqueeze_dim::<3>(0).expand([batch, tokens, tokens]));
         }
-        let attended = embedded + self.attention.forward(input).context;
-        // per-token heads on the latent tokens: [latent, batch, width] -> [batch, latent]
+        let attended = embedded + model.attention.forward(input).context;
         let latent_tokens = attended.swap_dims(0, 1).narrow(0, 0, latent);
         let head = |layer: &TokenLinear| {
             layer
@@ -176,8 +288,57 @@ impl LatentDynamics {
                 .transpose()
         };
         DynamicsPrediction {
-            mu: head(&self.mu_head),
-            log_sigma: head(&self.log_sigma_head).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX),
+            mu: head(&model.mu_head),
+            log_sigma: head(&model.log_sigma_head).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX),
+        }
+    }
+
+    fn values(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    #[test]
+    fn the_folded_attention_computes_what_plain_attention_computes() {
+        for causal in [true, false] {
+            let device = crate::device::Backend::Flex.autodiff_device();
+            let config = RepresentationConfig {
+                causal,
+                ..RepresentationConfig::default()
+            };
+            let (batch, action_dim) = (16, 8);
+            let model = LatentDynamics::new(&config, action_dim, &device);
+            let mut rng = StdRng::seed_from_u64(3);
+            let mut input = |width: usize| {
+                let data: Vec<f32> = (0..batch * width)
+                    .map(|_| rng.random_range(-2.0..2.0))
+                    .collect();
+                Tensor::<2>::from_data(TensorData::new(data, [batch, width]), &device)
+                    .require_grad()
+            };
+            let (z_c, z_nc, a) = (input(2), input(10), input(action_dim));
+            let folded = model.forward(z_c.clone(), z_nc.clone(), a.clone());
+            let plain = reference_forward(&model, z_c.clone(), z_nc.clone(), a.clone());
+            for (new, old) in [
+                (folded.mu.clone(), plain.mu.clone()),
+                (folded.log_sigma.clone(), plain.log_sigma.clone()),
+            ] {
+                for (x, y) in values(new).into_iter().zip(values(old)) {
+                    assert!((x - y).abs() < 1e-5, "causal {causal}: {x} against {y}");
+                }
+            }
+            // and the same gradients reach the inputs (and so the encoders)
+            let sum = |p: DynamicsPrediction| (p.mu + p.log_sigma).sum();
+            let (g_new, g_old) = (sum(folded).backward(), sum(plain).backward());
+            for input in [&z_c, &z_nc, &a] {
+                let (x, y) = (input.grad(&g_new).unwrap(), input.grad(&g_old).unwrap());
+                let (x, y) = (values(x), values(y));
+                for (x, y) in x.into_iter().zip(y) {
+                    assert!(
+                        (x - y).abs() < 1e-4,
+                        "causal {causal}: grad {x} against {y}"
+                    );
+                }
+            }
         }
     }
 }

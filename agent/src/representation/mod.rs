@@ -56,7 +56,8 @@ use serde::{Deserialize, Serialize};
 use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch};
-use crate::{AgentError, loss, state, subgoal_space, weights};
+use crate::subgoal_space::{self, SubgoalEncoder};
+use crate::{AgentError, loss, state, weights};
 pub(crate) use encoder::{row_count, tensor};
 
 /// Anchors ranked by their InfoNCE loss to pick the priority set of eq. (9).
@@ -478,11 +479,12 @@ impl Representation {
     /// The subgoal-space coordinates of row-major observations ([`crate::subgoal_space`]):
     /// `phi_c(s)`, or the robot's xy with `subgoal_space = "xy"`.
     pub fn encode_subgoals(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
-        subgoal_space::encode(
-            self.config.subgoal_space,
-            &self.encoders.causal.valid(),
-            obs,
-        )
+        self.subgoal_encoder().encode(obs)
+    }
+
+    /// A snapshot of [`Representation::encode_subgoals`] as it is now, detached from training.
+    pub fn subgoal_encoder(&self) -> SubgoalEncoder {
+        SubgoalEncoder::new(self.config.subgoal_space, self.encoders.causal.valid())
     }
 
     /// The subgoal-space coordinates of every visited state of `store`

@@ -1,0 +1,219 @@
+//! Everything of an update round but the low-level TD3 (Algorithm 1, lines 17-22): the
+//! high-level TD3, the representation every `f` episodes (then the visit counts follow
+//! `phi_c`) and RND every `f_R` episodes, with the replay and episode store they sample.
+//!
+//! None of it touches the low level's state, so it can run on a thread of its own beside the
+//! low-level updates ([`super::Trainer::train_round`]). The one thing it reads of the low level,
+//! its policy for HIRO's correction, is a copy taken at the end of the previous round.
+
+use csr_agent::AgentError;
+use csr_agent::counts::VisitCounts;
+use csr_agent::device::flush_denormals;
+use csr_agent::episodes::EpisodeStore;
+use csr_agent::representation::Representation;
+use csr_agent::rnd::Rnd;
+use csr_agent::state::TrainingRng;
+use csr_agent::td3::{Batch as Td3Batch, PolicyNet, Td3};
+use csr_config::Config;
+
+use super::{DIAGNOSTIC_STATES, Mean};
+use crate::diagnostics::{SubgoalStats, affine_r2};
+use crate::intrinsic;
+use crate::off_policy_correction::OffPolicyCorrection;
+use crate::replay::{Batch, ReplayBuffer};
+use crate::segment::Segment;
+use crate::transitions::Hindsight;
+
+/// What a round asks of the [`SubgoalLearner`].
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SubgoalWork {
+    pub(super) high_updates: u64,
+    pub(super) representation: bool,
+    pub(super) rnd: bool,
+}
+
+/// What it did: the round report's share.
+#[derive(Debug, Default)]
+pub(super) struct SubgoalRound {
+    pub(super) high_updates: u64,
+    pub(super) losses: Vec<(&'static str, f32)>,
+    pub(super) diagnostics: Vec<(&'static str, f32)>,
+    pub(super) representation_updated: bool,
+    pub(super) rnd_updated: bool,
+}
+
+/// The high level, the representation and RND, with what they learn from.
+pub(super) struct SubgoalLearner {
+    pub(super) config: Config,
+    pub(super) obs_dim: usize,
+    pub(super) td3: Td3,
+    pub(super) replay: ReplayBuffer,
+    pub(super) batch: Batch,
+    pub(super) representation: Representation,
+    pub(super) rnd: Rnd,
+    pub(super) counts: VisitCounts,
+    pub(super) store: EpisodeStore,
+    /// The segment layout the high-level replay keeps, when the correction or the recomputed
+    /// intrinsic reward needs it.
+    pub(super) segment: Option<Segment>,
+    /// Whether the high level's r_int is recomputed at sample time ([`crate::intrinsic`]).
+    pub(super) recompute_intrinsic: bool,
+    /// HIRO's relabelling of high-level actions, when `hierarchy.off_policy_correction` is on,
+    /// with the low-level policy it asks (a copy as of the end of the last round).
+    pub(super) correction: Option<(OffPolicyCorrection, PolicyNet)>,
+    /// Hindsight goals for the high level, when `hierarchy.hindsight_goals` > 0.
+    pub(super) hindsight: Option<Hindsight>,
+    /// How the subgoals of the episodes since the last representation round fared.
+    pub(super) subgoal_stats: SubgoalStats,
+    /// Whether observations start with the robot's xy (maze tasks), for the phi_c-xy R^2.
+    pub(super) observes_xy: bool,
+    pub(super) rng: TrainingRng,
+}
+
+impl SubgoalLearner {
+    /// Runs `work` in Algorithm 1's order: high-level updates, the representation round, the
+    /// RND round.
+    pub(super) fn train(&mut self, work: SubgoalWork) -> Result<SubgoalRound, AgentError> {
+        flush_denormals(true);
+        let mut round = SubgoalRound::default();
+        if work.high_updates > 0 && !self.replay.is_empty() {
+            self.update_high_level(work.high_updates, &mut round)?;
+        }
+        if work.representation && !self.store.is_empty() {
+            self.update_representation(&mut round)?;
+        }
+        if work.rnd && self.config.exploration.rnd && !self.store.is_empty() {
+            self.update_rnd(&mut round)?;
+        }
+        Ok(round)
+    }
+
+    /// Line 17: `updates` high-level TD3 updates, each batch's intrinsic reward recomputed and
+    /// its subgoals corrected where those switches are on.
+    fn update_high_level(
+        &mut self,
+        updates: u64,
+        round: &mut SubgoalRound,
+    ) -> Result<(), AgentError> {
+        let batch_size = self.config.td3.batch_size;
+        let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
+        let mut intrinsic = Mean::default();
+        let mut relabelled = 0;
+        for _ in 0..updates {
+            self.replay
+                .sample_into(batch_size, &mut self.rng, &mut self.batch)
+                .expect("the buffer is not empty");
+            if let (true, Some(segment)) = (self.recompute_intrinsic, &self.segment) {
+                let (representation, rnd) = (&self.representation, &self.rnd);
+                intrinsic.add(intrinsic::add_recomputed(
+                    &mut self.batch,
+                    segment,
+                    self.config.exploration.intrinsic_reward_scale,
+                    |states| representation.encode_subgoals(states),
+                    |z| rnd.intrinsic_reward(z),
+                )?);
+            }
+            if let Some((correction, low_policy)) = &self.correction {
+                let representation = &self.representation;
+                relabelled += correction.relabel(
+                    &mut self.batch,
+                    |states| representation.encode_subgoals(states),
+                    |inputs| low_policy.act(inputs),
+                    &mut self.rng,
+                )?;
+            }
+            let b = &self.batch;
+            let losses = self.td3.update(&Td3Batch {
+                obs: &b.obs,
+                action: &b.action,
+                reward: &b.reward,
+                next_obs: &b.next_obs,
+                done: &b.done,
+            })?;
+            critic.add(losses.critic_loss);
+            q.add(losses.q_mean);
+            losses.actor_loss.into_iter().for_each(|l| actor.add(l));
+        }
+        round.high_updates = updates;
+        if self.correction.is_some() {
+            let share = relabelled as f32 / (updates as usize * batch_size) as f32;
+            round.losses.push(("high_relabelled_fraction", share));
+        }
+        intrinsic.push_to("high_recomputed_intrinsic", &mut round.losses);
+        critic.push_to("high_critic_loss", &mut round.losses);
+        actor.push_to("high_actor_loss", &mut round.losses);
+        q.push_to("high_q_values", &mut round.losses);
+        Ok(())
+    }
+
+    /// Line 18: `updates_per_round` steps on `L_repr` (eq. 10), then the counts follow phi_c.
+    fn update_representation(&mut self, round: &mut SubgoalRound) -> Result<(), AgentError> {
+        self.representation
+            .begin_round(&self.store, &mut self.rng)?;
+        let mut terms: [Mean; 5] = Default::default();
+        for _ in 0..self.config.representation.updates_per_round {
+            let Some(batch) = self.representation.sample_batch(&self.store, &mut self.rng) else {
+                break;
+            };
+            let losses = self.representation.update(&batch)?;
+            let values = [
+                losses.reconstruction,
+                losses.dynamics,
+                losses.nce,
+                losses.stability,
+                Some(losses.total),
+            ];
+            for (mean, value) in terms.iter_mut().zip(values) {
+                value.into_iter().for_each(|v| mean.add(v));
+            }
+        }
+        for (mean, key) in
+            terms
+                .iter()
+                .zip(["rec_loss", "dyn_loss", "nce_loss", "stb_loss", "repr_loss"])
+        {
+            mean.push_to(key, &mut round.losses);
+        }
+        let exploration = &self.config.exploration;
+        let (representation, store) = (&self.representation, &self.store);
+        self.counts
+            .refresh(exploration.count_staleness, exploration.count_decay, || {
+                representation.embed_visited(store)
+            });
+        round.representation_updated = true;
+        self.subgoal_stats.drain_into(&mut round.diagnostics);
+        if self.observes_xy {
+            let states = self
+                .store
+                .sample_transitions(DIAGNOSTIC_STATES, &mut self.rng)
+                .observations;
+            let z = self.representation.encode_causal(&states)?;
+            let xy = csr_agent::subgoal_space::xy_rows(&states, self.obs_dim)?;
+            let dim = self.config.representation.causal_dim;
+            for (term, r2) in [
+                ("phi_to_xy_r2", affine_r2(&z, dim, &xy, 2)),
+                ("xy_to_phi_r2", affine_r2(&xy, 2, &z, dim)),
+            ] {
+                r2.into_iter()
+                    .for_each(|r2| round.diagnostics.push((term, r2 as f32)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Line 21: `rnd_updates_per_round` steps on `L_rnd` (eq. 12) over stored states.
+    fn update_rnd(&mut self, round: &mut SubgoalRound) -> Result<(), AgentError> {
+        let mut mean = Mean::default();
+        let batch_size = self.config.representation.batch_size;
+        for _ in 0..self.config.exploration.rnd_updates_per_round {
+            let states = self.store.sample_transitions(batch_size, &mut self.rng);
+            let z = self
+                .representation
+                .encode_subgoals(&states.next_observations)?;
+            mean.add(self.rnd.update(&z)?);
+        }
+        mean.push_to("rnd_loss", &mut round.losses);
+        round.rnd_updated = true;
+        Ok(())
+    }
+}
