@@ -239,8 +239,7 @@ impl<'a> Learner<'a> {
             (trainer, Metrics::create(&options.run_dir)?)
         };
         let steps = trainer.env_steps();
-        let mut progress = Progress::new(config.learner.total_env_steps);
-        progress.set_env_steps(steps);
+        let progress = Progress::new(config.learner.total_env_steps, steps);
         let limits = Limits::new(config, &csr_tasks::spec_of(&config.task)?);
         runtime.block_on(channels.bundles.publish(&trainer.bundle()?))?;
         tracing::info!(

@@ -27,12 +27,15 @@ pub struct Progress {
     /// `Some` when stderr is not a terminal: when the last plain line was logged.
     plain: Option<Instant>,
     started: Instant,
+    /// The steps the run had when this process took it up (0, or a resumed run's).
+    first_steps: u64,
 }
 
 impl Progress {
     /// A bar to `total_env_steps`, or a spinner when it is 0 (no limit, as in
-    /// `learner.total_env_steps`).
-    pub fn new(total_env_steps: u64) -> Self {
+    /// `learner.total_env_steps`), starting at `env_steps` (a resumed run's); rates count
+    /// the steps from there.
+    pub fn new(total_env_steps: u64, env_steps: u64) -> Self {
         let (bar, template) = match total_env_steps {
             0 => (ProgressBar::new_spinner(), SPINNER_TEMPLATE),
             total => (ProgressBar::new(total), BAR_TEMPLATE),
@@ -58,7 +61,11 @@ impl Progress {
             version_lag: None,
             plain: (!terminal).then(Instant::now),
             started: Instant::now(),
+            first_steps: env_steps,
         };
+        progress.bar.set_position(env_steps);
+        // The jump to a resumed position is not progress: the rate estimate starts here.
+        progress.bar.reset_eta();
         progress.redraw_message();
         progress
     }
@@ -78,7 +85,7 @@ impl Progress {
             tracing::info!(
                 "progress: {}{of_total} steps, {}, {}",
                 HumanCount(env_steps),
-                rate_text(env_steps as f64 / seconds),
+                rate_text(env_steps.saturating_sub(self.first_steps) as f64 / seconds),
                 self.bar.message()
             );
         }
@@ -134,7 +141,8 @@ mod tests {
     #[test]
     fn bar_and_spinner_track_steps() {
         for total in [0, 1_000] {
-            let mut progress = Progress::new(total);
+            let mut progress = Progress::new(total, 100);
+            assert_eq!(progress.bar.position(), 100, "a resumed run starts where it was");
             progress.set_env_steps(250);
             progress.set_eval_success_rate(0.5);
             progress.set_version_lag(2.0);
