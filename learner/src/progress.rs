@@ -142,7 +142,11 @@ mod tests {
     fn bar_and_spinner_track_steps() {
         for total in [0, 1_000] {
             let mut progress = Progress::new(total, 100);
-            assert_eq!(progress.bar.position(), 100, "a resumed run starts where it was");
+            assert_eq!(
+                progress.bar.position(),
+                100,
+                "a resumed run starts where it was"
+            );
             progress.set_env_steps(250);
             progress.set_eval_success_rate(0.5);
             progress.set_version_lag(2.0);
