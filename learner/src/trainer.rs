@@ -227,7 +227,6 @@ impl Trainer {
                     .parse::<TaskName>()
                     .is_ok_and(|task| task.maze().is_some()),
                 rng: TrainingRng::seed_from_u64(seed + 4),
-                config: config.clone(),
             },
             rate,
             high_schedule: HighLevelSchedule::default(),
@@ -333,10 +332,10 @@ impl Trainer {
         };
         let batch_size = td3.batch_size;
         let low_updates = if self.low.replay.is_empty() { 0 } else { owed };
-        let (low, upper) = (&mut self.low, &mut self.subgoals);
-        let (low_losses, round) = if self.config.learner.update_threads > 1 {
+        let (low, upper, config) = (&mut self.low, &mut self.subgoals, &self.config);
+        let (low_losses, round) = if config.learner.update_threads > 1 {
             std::thread::scope(|scope| {
-                let upper = scope.spawn(|| upper.train(work));
+                let upper = scope.spawn(|| upper.train(work, config));
                 let low_losses = low.train(low_updates, batch_size, true);
                 let round = upper
                     .join()
@@ -344,7 +343,10 @@ impl Trainer {
                 (low_losses, round)
             })
         } else {
-            (low.train(low_updates, batch_size, false), upper.train(work))
+            (
+                low.train(low_updates, batch_size, false),
+                upper.train(work, config),
+            )
         };
         let (mut losses, round) = (low_losses?, round?);
         self.rate.record_updates(low_updates);

@@ -44,7 +44,6 @@ pub(super) struct SubgoalRound {
 
 /// The high level, the representation and RND, with what they learn from.
 pub(super) struct SubgoalLearner {
-    pub(super) config: Config,
     pub(super) obs_dim: usize,
     pub(super) td3: Td3,
     pub(super) replay: ReplayBuffer,
@@ -72,18 +71,22 @@ pub(super) struct SubgoalLearner {
 
 impl SubgoalLearner {
     /// Runs `work` in Algorithm 1's order: high-level updates, the representation round, the
-    /// RND round.
-    pub(super) fn train(&mut self, work: SubgoalWork) -> Result<SubgoalRound, AgentError> {
+    /// RND round, with the settings of `config` (the run's).
+    pub(super) fn train(
+        &mut self,
+        work: SubgoalWork,
+        config: &Config,
+    ) -> Result<SubgoalRound, AgentError> {
         flush_denormals(true);
         let mut round = SubgoalRound::default();
         if work.high_updates > 0 && !self.replay.is_empty() {
-            self.update_high_level(work.high_updates, &mut round)?;
+            self.update_high_level(work.high_updates, config, &mut round)?;
         }
         if work.representation && !self.store.is_empty() {
-            self.update_representation(&mut round)?;
+            self.update_representation(config, &mut round)?;
         }
-        if work.rnd && self.config.exploration.rnd && !self.store.is_empty() {
-            self.update_rnd(&mut round)?;
+        if work.rnd && config.exploration.rnd && !self.store.is_empty() {
+            self.update_rnd(config, &mut round)?;
         }
         Ok(round)
     }
@@ -93,9 +96,10 @@ impl SubgoalLearner {
     fn update_high_level(
         &mut self,
         updates: u64,
+        config: &Config,
         round: &mut SubgoalRound,
     ) -> Result<(), AgentError> {
-        let batch_size = self.config.td3.batch_size;
+        let batch_size = config.td3.batch_size;
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
         let mut intrinsic = Mean::default();
         let mut relabelled = 0;
@@ -108,7 +112,7 @@ impl SubgoalLearner {
                 intrinsic.add(intrinsic::add_recomputed(
                     &mut self.batch,
                     segment,
-                    self.config.exploration.intrinsic_reward_scale,
+                    config.exploration.intrinsic_reward_scale,
                     |states| representation.encode_subgoals(states),
                     |z| rnd.intrinsic_reward(z),
                 )?);
@@ -147,11 +151,15 @@ impl SubgoalLearner {
     }
 
     /// Line 18: `updates_per_round` steps on `L_repr` (eq. 10), then the counts follow phi_c.
-    fn update_representation(&mut self, round: &mut SubgoalRound) -> Result<(), AgentError> {
+    fn update_representation(
+        &mut self,
+        config: &Config,
+        round: &mut SubgoalRound,
+    ) -> Result<(), AgentError> {
         self.representation
             .begin_round(&self.store, &mut self.rng)?;
         let mut terms: [Mean; 5] = Default::default();
-        for _ in 0..self.config.representation.updates_per_round {
+        for _ in 0..config.representation.updates_per_round {
             let Some(batch) = self.representation.sample_batch(&self.store, &mut self.rng) else {
                 break;
             };
@@ -174,7 +182,7 @@ impl SubgoalLearner {
         {
             mean.push_to(key, &mut round.losses);
         }
-        let exploration = &self.config.exploration;
+        let exploration = &config.exploration;
         let (representation, store) = (&self.representation, &self.store);
         self.counts
             .refresh(exploration.count_staleness, exploration.count_decay, || {
@@ -189,7 +197,7 @@ impl SubgoalLearner {
                 .observations;
             let z = self.representation.encode_causal(&states)?;
             let xy = csr_agent::subgoal_space::xy_rows(&states, self.obs_dim)?;
-            let dim = self.config.representation.causal_dim;
+            let dim = config.representation.causal_dim;
             for (term, r2) in [
                 ("phi_to_xy_r2", affine_r2(&z, dim, &xy, 2)),
                 ("xy_to_phi_r2", affine_r2(&xy, 2, &z, dim)),
@@ -202,10 +210,10 @@ impl SubgoalLearner {
     }
 
     /// Line 21: `rnd_updates_per_round` steps on `L_rnd` (eq. 12) over stored states.
-    fn update_rnd(&mut self, round: &mut SubgoalRound) -> Result<(), AgentError> {
+    fn update_rnd(&mut self, config: &Config, round: &mut SubgoalRound) -> Result<(), AgentError> {
         let mut mean = Mean::default();
-        let batch_size = self.config.representation.batch_size;
-        for _ in 0..self.config.exploration.rnd_updates_per_round {
+        let batch_size = config.representation.batch_size;
+        for _ in 0..config.exploration.rnd_updates_per_round {
             let states = self.store.sample_transitions(batch_size, &mut self.rng);
             let z = self
                 .representation
