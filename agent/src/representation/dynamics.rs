@@ -166,10 +166,7 @@ impl LatentDynamics {
         let width = heads * head_dim;
         let device = z_c.device();
         // one scalar per token -> its hidden embedding: [tokens, batch, token_hidden]
-        let x = Tensor::cat(vec![z_c, z_nc, action], 1)
-            .transpose()
-            .unsqueeze_dim::<3>(2);
-        let hidden = relu(self.embed_hidden.forward(x));
+        let hidden = relu(self.embed_hidden.forward(scalar_tokens(z_c, z_nc, action)));
         let hidden_dim = hidden.dims()[2];
         let latent_hidden = hidden.clone().narrow(0, 0, latent);
         // e_t = h_t W2_t + b2_t for token t; e_t P + p = h_t (W2_t P) + (b2_t P + p).
@@ -249,6 +246,16 @@ impl LatentDynamics {
     }
 }
 
+/// The model's input as one scalar per token, `z_c` dims first, then `z_nc`, then the action.
+///
+/// # Shapes
+/// - output: `[tokens, batch, 1]`
+fn scalar_tokens(z_c: Tensor<2>, z_nc: Tensor<2>, action: Tensor<2>) -> Tensor<3> {
+    Tensor::cat(vec![z_c, z_nc, action], 1)
+        .transpose()
+        .unsqueeze_dim::<3>(2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -268,9 +275,7 @@ mod tests {
         let [batch, _] = z_c.dims();
         let (tokens, latent) = (model.tokens(), model.causal_dim + model.non_causal_dim);
         let device = z_c.device();
-        let x = Tensor::cat(vec![z_c, z_nc, action], 1)
-            .transpose()
-            .unsqueeze_dim::<3>(2);
+        let x = scalar_tokens(z_c, z_nc, action);
         let embedded = model
             .embed_out
             .forward(relu(model.embed_hidden.forward(x)))
