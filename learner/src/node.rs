@@ -26,6 +26,23 @@ use crate::trainer::Trainer;
 /// How often the learner writes its buffered metrics to disk.
 const METRICS_FLUSH_INTERVAL: Duration = Duration::from_secs(2);
 
+/// Episodes of the task an actor may run beyond what the learner has received from it, whatever
+/// the rate limiter allows (the credit window). With the limiter off (`td3.low_updates_per_step
+/// = 0`) its credit is otherwise unlimited, and actors faster than the learner's intake would
+/// fill its queue: a full queue stalls zenoh's link readers until links are declared dead.
+const CREDIT_WINDOW_EPISODES: u64 = 2;
+
+/// Chunks the learner's episode queue holds. An actor checks its credit before an episode and
+/// then runs it whole, so what actors have in flight together is at most their credit windows
+/// plus an episode each: for 64 actors of 500-step episodes in the default 250-step chunks,
+/// 64 x 3 x 2 = 384 chunks, well inside the queue. Only an actor that ignores its credit can
+/// fill it (and then at most this many chunks are held).
+const EPISODE_QUEUE: usize = 8192;
+
+/// Chunks taken from the episode queue in one turn of the learner's loop before presence,
+/// credits, evaluations and checkpoints get theirs: a busy intake answers in batches.
+const CHUNKS_PER_TURN: usize = 64;
+
 /// How long an evaluation may wait for its results before it is recorded as it stands.
 const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -143,7 +160,11 @@ struct Learner<'a> {
     checkpoints: checkpoint::Writer,
     credits_due: bool,
     last_credit: Instant,
+    /// [`CREDIT_WINDOW_EPISODES`] of the task, in env steps.
+    credit_window: u64,
     last_flush: Instant,
+    /// The `transport/rejected_messages` value last written.
+    recorded_rejections: Option<u64>,
     dropped_steps: u64,
     started: Instant,
     updates_since: (Instant, u64),
@@ -212,7 +233,9 @@ impl<'a> Learner<'a> {
             Ok::<_, LearnerError>(Channels {
                 _run_info: node.serve_run_info(&info).await?,
                 bundles: node.serve_bundles().await?,
-                episodes: node.subscribe(keys.episodes_all()).await?,
+                episodes: node
+                    .subscribe_queued(keys.episodes_all(), EPISODE_QUEUE)
+                    .await?,
                 stats: node.subscribe(keys.stats_all()).await?,
                 eval_results: node.subscribe(keys.eval_result_all()).await?,
                 alive: node.watch_alive().await?,
@@ -240,7 +263,8 @@ impl<'a> Learner<'a> {
         };
         let steps = trainer.env_steps();
         let progress = Progress::new(config.learner.total_env_steps, steps);
-        let limits = Limits::new(config, &csr_tasks::spec_of(&config.task)?);
+        let spec = csr_tasks::spec_of(&config.task)?;
+        let limits = Limits::new(config, &spec);
         runtime.block_on(channels.bundles.publish(&trainer.bundle()?))?;
         tracing::info!(
             run = %options.address.run_id,
@@ -272,7 +296,9 @@ impl<'a> Learner<'a> {
             ),
             credits_due: true,
             last_credit: Instant::now(),
+            credit_window: CREDIT_WINDOW_EPISODES * spec.max_episode_steps as u64,
             last_flush: Instant::now(),
+            recorded_rejections: None,
             dropped_steps: 0,
             started: Instant::now(),
             updates_since: (Instant::now(), 0),
@@ -334,8 +360,8 @@ impl<'a> Learner<'a> {
         Ok(())
     }
 
-    /// Waits a little for the next chunk; a whole episode is ingested and followed by the
-    /// updates of Algorithm 1, lines 16-22, and a new bundle.
+    /// Waits a little for the next chunk, then takes what else is queued, up to
+    /// [`CHUNKS_PER_TURN`] chunks in all.
     fn receive_episodes(&mut self) -> Result<(), LearnerError> {
         let episodes = &self.channels.episodes;
         let chunk = self.runtime.block_on(async {
@@ -348,6 +374,19 @@ impl<'a> Learner<'a> {
         };
         // A hello may have arrived while this call waited for the chunk.
         self.admit_actors();
+        self.take_chunk(chunk)?;
+        for _ in 1..CHUNKS_PER_TURN {
+            match self.channels.episodes.try_recv()? {
+                Some(chunk) => self.take_chunk(chunk)?,
+                None => break,
+            }
+        }
+        Ok(())
+    }
+
+    /// One chunk through the intake rules; a whole episode is ingested and followed by the
+    /// updates of Algorithm 1, lines 16-22, and a new bundle.
+    fn take_chunk(&mut self, chunk: EpisodeChunk) -> Result<(), LearnerError> {
         if let Err(refusal) = self.admit_chunk(&chunk) {
             self.channels.node.rejections().add(refusal.reason);
             tracing::warn!(
@@ -412,13 +451,13 @@ impl<'a> Learner<'a> {
             &self.trainer,
             &self.actors,
             self.dropped_steps,
-            self.channels.node.rejections().total(),
             self.started,
             &mut self.updates_since,
         )?;
         if let Some(lag) = lag {
             self.progress.set_version_lag(lag);
         }
+        self.record_rejections()?;
         self.progress.set_env_steps(step);
         self.credits_due = true;
         Ok(())
@@ -428,8 +467,23 @@ impl<'a> Learner<'a> {
     /// TensorBoard are never more than that behind.
     fn flush_metrics(&mut self) -> Result<(), LearnerError> {
         if self.last_flush.elapsed() >= METRICS_FLUSH_INTERVAL {
+            self.record_rejections()?;
             self.metrics.flush()?;
             self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// `transport/rejected_messages` when it has changed since it was last written (or was
+    /// never written): after every round, and at every flush, so that a refusal shows even
+    /// when no episode follows it (messages other than chunks are refused on other queues).
+    fn record_rejections(&mut self) -> Result<(), LearnerError> {
+        let total = self.channels.node.rejections().total();
+        if self.recorded_rejections != Some(total) {
+            let step = self.trainer.env_steps();
+            self.metrics
+                .scalar(keys::REJECTED_MESSAGES, step, total as f64)?;
+            self.recorded_rejections = Some(total);
         }
         Ok(())
     }
@@ -464,12 +518,14 @@ impl<'a> Learner<'a> {
 
     /// Credits: each actor may take its received steps plus its share
     /// ([`RateLimiter::share`](crate::rate_limiter::RateLimiter::share)) of what the rate limiter
-    /// allows and the run has left; republished often, since only the newest counts.
+    /// allows and the run has left, and never more than the credit window
+    /// ([`CREDIT_WINDOW_EPISODES`]); republished often, since only the newest counts.
     ///
     /// An actor checks its credit before each episode and then runs the episode whole, so all
     /// actors together produce at most what the limiter allows plus one episode each: what is
     /// in flight (sent, not yet received) is bounded by `rate_margin_steps` plus an episode per
-    /// actor, and so are the policy version lag and the steps left unread when the run ends.
+    /// actor, and so are the policy version lag and the steps left unread when the run ends;
+    /// and each actor's part of it by its window plus an episode, the limiter on or off.
     fn grant_credits(&mut self) -> Result<(), LearnerError> {
         let due = self.credits_due || self.last_credit.elapsed() >= Duration::from_millis(200);
         if !due || self.actors.is_empty() {
@@ -480,7 +536,11 @@ impl<'a> Learner<'a> {
             0 => u64::MAX,
             total => total.saturating_sub(self.trainer.env_steps()),
         };
-        let share = self.trainer.rate().share(self.actors.len(), left);
+        let share = self
+            .trainer
+            .rate()
+            .share(self.actors.len(), left)
+            .min(self.credit_window);
         for (id, actor) in &self.actors {
             if !self.channels.credits.contains_key(id) {
                 let key = self.channels.node.keys().credit(id)?;
@@ -673,6 +733,7 @@ impl<'a> Learner<'a> {
             .expect("the final write was started");
         self.record_checkpoint(&saved)?;
         let checkpoint = saved.path;
+        self.record_rejections()?;
         self.metrics.flush()?;
         self.progress.finish();
         self.runtime
@@ -701,7 +762,6 @@ fn record_round(
     trainer: &Trainer,
     actors: &HashMap<String, KnownActor>,
     dropped_steps: u64,
-    rejected: u64,
     started: Instant,
     updates_since: &mut (Instant, u64),
 ) -> Result<Option<f64>, LearnerError> {
@@ -720,7 +780,6 @@ fn record_round(
         step,
         f64::from(u8::from(trainer.rate().is_throttling())),
     )?;
-    metrics.scalar(keys::REJECTED_MESSAGES, step, rejected as f64)?;
     metrics.scalar(keys::DROPPED_STEPS, step, dropped_steps as f64)?;
     metrics.scalar(
         keys::SPS,

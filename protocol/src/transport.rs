@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use zenoh::Session;
 use zenoh::Wait;
 use zenoh::bytes::ZBytes;
-use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
+use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{Query, Queryable};
@@ -23,6 +23,9 @@ use crate::codec::Codec;
 use crate::error::{ProtocolError, Rejections};
 use crate::keys::Keys;
 use crate::message::{Bundle, Hello, Shapes, WireMessage};
+
+/// Messages a [`Node::subscribe`] queue holds (zenoh's own default).
+const DEFAULT_QUEUE: usize = 256;
 
 /// One process's view of a run: its zenoh session, the run's keys, the codec, its own shapes
 /// (what it checks every received message against) and the counters of refused messages.
@@ -125,14 +128,28 @@ impl Node {
     }
 
     /// A subscriber that delivers every message of type `M` on `key` (may be a wildcard) in
-    /// order. When the caller does not keep up, zenoh's queue fills and the publishers block.
+    /// order, with zenoh's default queue of 256 messages. When the caller does
+    /// not keep up, the queue fills and the publishers block.
     pub async fn subscribe<M: WireMessage>(
         &self,
         key: String,
     ) -> Result<Subscriber<M>, ProtocolError> {
+        self.subscribe_queued(key, DEFAULT_QUEUE).await
+    }
+
+    /// [`subscribe`](Self::subscribe) with a queue of `capacity` messages. A full queue blocks
+    /// zenoh's thread that reads the links, and a link nobody reads for its lease is closed
+    /// with everything queued on it; so a subscriber that many peers feed (the learner's
+    /// episodes) needs room for all that they may have in flight together.
+    pub async fn subscribe_queued<M: WireMessage>(
+        &self,
+        key: String,
+        capacity: usize,
+    ) -> Result<Subscriber<M>, ProtocolError> {
         let inner = self
             .session
             .declare_subscriber(key)
+            .with(FifoChannel::new(capacity))
             .await
             .map_err(ProtocolError::zenoh("declare subscriber"))?;
         Ok(self.subscriber(Queue::Every(inner)))

@@ -5,7 +5,10 @@
 //! off (no TD3, representation or RND updates, no evaluation), so the numbers are those of the
 //! intake and the ingest into the replay buffers and the episode store. Each synthetic actor
 //! has its own Zenoh session, says hello, takes the bundle, and then publishes whole 500-step
-//! episodes on its own key without waiting for credit.
+//! episodes on its own key as fast as its credit lets it, as a real actor does. With training
+//! off the rate limiter grants everything, so the only limit is the learner's credit window
+//! (two episodes beyond what it has received from the actor): the actors go at the intake's
+//! pace.
 
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -15,7 +18,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow};
 use clap::Args;
 use csr_protocol::{
-    Codec, EpisodeChunk, Hello, HighLevelDecision, Node, PROTOCOL_VERSION, RunAddress,
+    Codec, Credit, EpisodeChunk, Hello, HighLevelDecision, Node, PROTOCOL_VERSION, RunAddress,
 };
 
 use crate::CliError;
@@ -85,6 +88,7 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
         run_id: run_id.clone(),
         listen: Vec::new(),
         connect: vec![endpoint.clone()],
+        zenoh_config: None,
     };
     let started = runtime.block_on(async {
         let mut tasks = Vec::new();
@@ -167,8 +171,8 @@ pub fn run(args: LoadBenchArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// One synthetic actor: joins like a real one, then publishes whole episodes until told to
-/// stop, counting them in `sent`. Returns its node and its liveliness token: the session must
+/// One synthetic actor: joins like a real one, then publishes whole episodes while it has
+/// credit until told to stop, counting them in `sent`. Returns its node and its liveliness token: the session must
 /// stay open, and the actor present, until the learner has taken what is in flight.
 async fn synthetic_actor(
     k: usize,
@@ -194,6 +198,7 @@ async fn synthetic_actor(
         pid: std::process::id(),
     };
     node.fetch_latest_bundle(&hello, timeout).await?;
+    let credit = node.subscribe_latest::<Credit>(keys.credit(&id)?).await?;
     let chunks = node.publisher::<EpisodeChunk>(keys.episodes(&id)?).await?;
     chunks.wait_matched(timeout).await?;
     let steps = 500;
@@ -207,11 +212,23 @@ async fn synthetic_actor(
             by_count: false,
         })
         .collect();
-    let mut episode_id = 0;
+    let (mut episode_id, mut published, mut allowed) = (0, 0, 0);
     while publishing.load(Ordering::Relaxed) {
+        if published >= allowed {
+            // Out of credit: wait for more (briefly, so that the end of publishing is seen).
+            let wait = tokio::time::timeout(Duration::from_millis(50), credit.recv()).await;
+            if let Ok(grant) = wait
+                && let grant = grant?
+                && grant.instance == hello.instance
+            {
+                allowed = grant.allowed_env_steps;
+            }
+            continue;
+        }
         episode.episode_id = episode_id;
         chunks.put(&episode).await?;
         sent.fetch_add(1, Ordering::Relaxed);
+        published += steps as u64;
         episode_id += 1;
         tokio::task::yield_now().await;
     }
