@@ -1,8 +1,11 @@
-# The csr image, built FROM scratch: this machine has no registry to pull a base image from.
+# The csr image, by default FROM scratch: this machine has no registry to pull a base image from.
 # `deploy/build-image.sh` stages the rootfs: the csr binary, libmujoco.so.3.17.0, the shared
 # libraries the binary links (found with ldd), the dynamic loader, the task configs and the
 # Zenoh configs. One image runs both roles: `csr learner ...` or `csr actor ...`.
-FROM scratch
+# `--build-arg BASE=debian:bookworm-slim` builds on a stock Debian slim base instead, where a
+# registry is reachable (the staged libraries then sit over the base's own).
+ARG BASE=scratch
+FROM ${BASE}
 COPY rootfs/ /
 ENV LD_LIBRARY_PATH=/usr/local/lib RUST_LOG=info
 WORKDIR /csr

@@ -4,20 +4,17 @@ use std::time::Duration;
 
 use clap::Args;
 use csr_actor::{ActorOptions, run};
-use csr_protocol::RunAddress;
 
 use crate::CliError;
+use crate::zenoh_arg::JoinArgs;
 
 /// Flags of `csr actor`.
 #[derive(Debug, Args)]
 pub struct ActorArgs {
-    /// Zenoh endpoint of the learner, e.g. `tcp/127.0.0.1:7447`.
-    #[arg(long, required = true, value_parser = csr_protocol::parse_endpoint)]
-    connect: Vec<String>,
-    /// Run id to join.
-    #[arg(long, default_value = "main")]
-    run_id: String,
-    /// This actor's id, unique in the run (default: `actor-<pid>`).
+    #[command(flatten)]
+    join: JoinArgs,
+    /// This actor's id, unique in the run (default: `actor-<host name>-<pid>`, unique across
+    /// containers too, whose processes all have pid 1).
     #[arg(long)]
     id: Option<String>,
     /// Steps per published chunk of an episode.
@@ -26,6 +23,22 @@ pub struct ActorArgs {
     /// Seconds to wait for the learner.
     #[arg(long, default_value_t = 120)]
     join_timeout: u64,
+}
+
+/// `actor-<host name>-<pid>`, the host name cut to what an actor id may hold.
+fn default_id() -> String {
+    let host: String = crate::run_folder::hostname()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .take(64)
+        .collect();
+    format!("actor-{host}-{}", std::process::id())
 }
 
 /// Runs `csr actor`.
@@ -37,14 +50,8 @@ pub fn run_actor(args: ActorArgs) -> Result<(), CliError> {
     }
     let stop = crate::shutdown::stop_flag()?;
     let options = ActorOptions {
-        address: RunAddress {
-            run_id: args.run_id,
-            listen: Vec::new(),
-            connect: args.connect,
-        },
-        actor_id: args
-            .id
-            .unwrap_or_else(|| format!("actor-{}", std::process::id())),
+        address: args.join.address()?,
+        actor_id: args.id.unwrap_or_else(default_id),
         chunk_steps: args.chunk_steps,
         join_timeout: Duration::from_secs(args.join_timeout),
     };

@@ -8,18 +8,25 @@ use csr_protocol::RunAddress;
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
 use crate::run_folder::{self, RunDirArg, RunRecord};
+use crate::zenoh_arg::{self, ZenohConfigArg};
+
+/// Where the learner listens when neither `--listen` nor a `--zenoh-config` file says.
+const DEFAULT_LISTEN: &str = "tcp/0.0.0.0:7447";
 
 /// Flags of `csr learner`.
 #[derive(Debug, Args)]
 pub struct LearnerArgs {
     #[command(flatten)]
     config: ConfigArg,
-    /// Zenoh endpoint to listen on (actors connect to it).
-    #[arg(long, default_value = "tcp/0.0.0.0:7447", value_parser = csr_protocol::parse_endpoint)]
+    /// Zenoh endpoint to listen on (actors connect to it); default `tcp/0.0.0.0:7447`, or
+    /// the `--zenoh-config` file's endpoints when one is given.
+    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
     listen: Vec<String>,
     /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
     #[arg(long, value_parser = csr_protocol::parse_endpoint)]
     connect: Vec<String>,
+    #[command(flatten)]
+    zenoh: ZenohConfigArg,
     /// Run id: the `csr/<run-id>/...` key space actors join.
     #[arg(long, default_value = "main")]
     run_id: String,
@@ -35,6 +42,16 @@ pub struct LearnerArgs {
 
 /// Runs `csr learner`.
 pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
+    let listen = match (args.listen.is_empty(), &args.zenoh.zenoh_config) {
+        (true, None) => vec![DEFAULT_LISTEN.to_string()],
+        _ => args.listen,
+    };
+    let address = zenoh_arg::checked(RunAddress {
+        run_id: args.run_id,
+        listen,
+        connect: args.connect,
+        zenoh_config: args.zenoh.zenoh_config,
+    })?;
     let (config, resumed_at) = match &args.run.resume {
         Some(dir) => {
             let (config, steps) = run_folder::resumed_config(dir, args.steps)?;
@@ -73,11 +90,7 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
     let stop = crate::shutdown::stop_flag()?;
     let options = LearnerOptions {
         config,
-        address: RunAddress {
-            run_id: args.run_id,
-            listen: args.listen,
-            connect: args.connect,
-        },
+        address,
         run_dir,
         resume,
     };

@@ -10,11 +10,13 @@ mod eval;
 mod learner;
 mod log_file;
 mod plot;
+mod probe;
 mod run_folder;
 mod shutdown;
 mod sweep;
 mod tasks;
 mod train;
+mod zenoh_arg;
 
 use std::io::IsTerminal;
 use std::process::ExitCode;
@@ -44,6 +46,8 @@ enum Command {
     Learner(learner::LearnerArgs),
     /// Run one actor, connected to a learner.
     Actor(actor::ActorArgs),
+    /// Ask a run's learner whether it answers (health checks, endpoints, certificates).
+    Probe(probe::ProbeArgs),
     /// Evaluate a checkpoint with the paper's protocol (deterministic policy, fixed goal).
     Eval(eval::EvalArgs),
     /// List the tasks, render a maze layout, or write a task's MJCF.
@@ -95,6 +99,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(args),
         Command::Learner(args) => learner::run_learner(args),
         Command::Actor(args) => actor::run_actor(args),
+        Command::Probe(args) => probe::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Tasks(args) => tasks::run(args),
         Command::Bench(cmd) => bench::run(cmd),

@@ -248,7 +248,7 @@ pub fn write_start(dir: &Path, config: &Config, record: &RunRecord) -> anyhow::R
 }
 
 /// The host name, or `"unknown"`.
-fn hostname() -> String {
+pub fn hostname() -> String {
     let mut buf = [0u8; 256];
     // SAFETY: gethostname(2) writes at most `buf.len()` bytes into `buf`.
     let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };

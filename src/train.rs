@@ -10,6 +10,7 @@ use clap::Args;
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
 use crate::run_folder::{self, RunDirArg};
+use crate::zenoh_arg::ZenohConfigArg;
 
 /// Flags of `csr train`.
 #[derive(Debug, Args)]
@@ -28,6 +29,10 @@ pub struct TrainArgs {
     /// Seed of the run; overrides `learner.seed`.
     #[arg(long)]
     seed: Option<u64>,
+    /// Passed on to the learner and every actor (their endpoints stay this machine's
+    /// loopback ones).
+    #[command(flatten)]
+    zenoh: ZenohConfigArg,
 }
 
 /// Runs `csr train`.
@@ -67,7 +72,8 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
             serde_json::to_string(&command).context("recording the command line")?,
         )
         .arg("learner")
-        .args(["--run-id", &run_id, "--listen", &endpoint]);
+        .args(["--run-id", &run_id, "--listen", &endpoint])
+        .args(args.zenoh.to_args());
     if args.run.resume.is_some() {
         learner.arg("--resume").arg(&run_dir);
     } else {
@@ -88,6 +94,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         let actor = Command::new(&exe)
             .args(["actor", "--connect", &endpoint, "--run-id", &run_id])
             .args(["--id", &format!("actor-{k}")])
+            .args(args.zenoh.to_args())
             // The learner reports progress; actors log warnings only unless asked otherwise.
             .env(
                 "RUST_LOG",

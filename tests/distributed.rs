@@ -585,10 +585,12 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         // A good episode after all that: the learner takes it and records its counters.
         mine.put(&episode("tester", 3)).await.unwrap();
     });
+    // The stats refusal may come after the last episode: the count is written at the next
+    // metrics flush then.
     wait_for(
         "the refusals to be counted",
         Duration::from_secs(30),
-        || intake_counters(run_dir).1 == (2 * STEPS) as f64,
+        || intake_counters(run_dir) == (6.0, (2 * STEPS) as f64),
     );
     let (rejected, low_size) = intake_counters(run_dir);
     assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
@@ -630,6 +632,76 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     let run_log = log_text(&run_dir.join("learner.log"));
     assert!(run_log.contains("refused an episode chunk"), "{run_log}");
     assert!(!run_log.contains('\u{1b}'), "colour codes in the log file");
+}
+
+#[test]
+fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_received() {
+    use csr_protocol::bench::sample_chunk;
+    use csr_protocol::{
+        Codec, Credit, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION, open, peer_config,
+    };
+
+    let setup = LearnerSetup::new("window");
+    let config = csr_config::Config::load(&setup.config).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    let window = 2 * csr_tasks::spec_of(&config.task).unwrap().max_episode_steps as u64;
+    // No updates: the rate limiter grants everything, so only the window bounds the credit.
+    let _learner = setup.spawn_learner(&["--set", "td3.low_updates_per_step=0"]);
+    const STEPS: usize = 50;
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let session = open(peer_config(&[], std::slice::from_ref(&setup.endpoint)).unwrap())
+            .await
+            .unwrap();
+        let keys = Keys::new(&setup.run_id).unwrap();
+        let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
+        let hello = Hello {
+            protocol_version: PROTOCOL_VERSION,
+            actor_id: "tester".into(),
+            instance: 7,
+            shapes: shapes.clone(),
+            host: "localhost".into(),
+            pid: std::process::id(),
+        };
+        let credit = node
+            .subscribe_latest::<Credit>(keys.credit("tester").unwrap())
+            .await
+            .unwrap();
+        node.fetch_latest_bundle(&hello, Duration::from_secs(60))
+            .await
+            .unwrap();
+        let next_credit = async || {
+            tokio::time::timeout(Duration::from_secs(30), credit.recv())
+                .await
+                .expect("no credit within 30 s")
+                .unwrap()
+        };
+        let first = next_credit().await;
+        assert_eq!((first.instance, first.allowed_env_steps), (7, window));
+        let mine = node
+            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
+            .await
+            .unwrap();
+        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        let episode = EpisodeChunk {
+            actor_id: "tester".into(),
+            ..sample_chunk(&shapes, STEPS)
+        };
+        mine.put(&episode).await.unwrap();
+        // Credits are republished every 200 ms; the first after the episode moves the window.
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let grant = next_credit().await;
+            if grant.allowed_env_steps != window {
+                assert_eq!(grant.allowed_env_steps, STEPS as u64 + window);
+                break;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the window never moved"
+            );
+        }
+    });
 }
 
 #[test]
@@ -1014,5 +1086,131 @@ fn actors_keep_their_networks_through_a_learner_restart_and_rejoin_the_resumed_o
             &dir.join(format!("{id}.log")),
         );
         assert!(status.success(), "{id}: {}", actor_log(id));
+    }
+}
+
+/// Runs `deploy/make-certs.sh` into `dir` for `actors`, for a learner on 127.0.0.1.
+fn make_certs(dir: &Path, actors: &[&str]) {
+    let status = Command::new(repo().join("deploy/make-certs.sh"))
+        .arg(dir)
+        .args(actors)
+        .env("CSR_LEARNER_HOSTS", "localhost,127.0.0.1")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "make-certs.sh failed");
+}
+
+#[test]
+fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_keys() {
+    use csr_protocol::{Codec, Control, Keys, Node, RunAddress};
+
+    let setup = LearnerSetup::new("tls");
+    let LearnerSetup {
+        dir, run_dir, log, ..
+    } = &setup;
+    let certs = dir.join("certs");
+    make_certs(&certs, &["a1"]);
+    let port = setup.endpoint.rsplit(':').next().unwrap();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let learner_config = certs.join("learner.json5");
+    let _learner = spawn_learner(
+        &setup.config,
+        &endpoint,
+        &setup.run_id,
+        run_dir,
+        &["--zenoh-config", learner_config.to_str().unwrap()],
+        log,
+    );
+    let actor = |id: &str, zenoh_config: Option<&Path>, connect: &str| {
+        let mut args = vec!["actor", "--connect", connect, "--run-id", &setup.run_id];
+        args.extend(["--id", id, "--join-timeout", "15"]);
+        if let Some(path) = zenoh_config {
+            args.extend(["--zenoh-config", path.to_str().unwrap()]);
+        }
+        spawn(&args, &dir.join(format!("{id}.log")))
+    };
+    let a1_config = certs.join("actor-a1.json5");
+    let _a1 = actor("a1", Some(&a1_config), &endpoint);
+    let steps_of = |id: &str| {
+        values(&metrics(run_dir), &format!("actor/{id}/env_steps"))
+            .last()
+            .copied()
+            .unwrap_or(0.0)
+    };
+    wait_for("a1 to train over TLS", Duration::from_secs(120), || {
+        steps_of("a1") >= 1000.0
+    });
+
+    // No certificate (plain TCP to the TLS port, or TLS without a client certificate): the
+    // actor never joins and gives up.
+    let mut plain = actor("plain", None, &setup.endpoint);
+    let no_cert = dir.join("no-cert.json5");
+    let ca = certs.join("ca.pem");
+    std::fs::write(
+        &no_cert,
+        format!(
+            "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }} }}",
+            ca.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let mut anonymous = actor("anonymous", Some(&no_cert), &endpoint);
+    // a1's certificate under another id: access control refuses what it puts on that id's
+    // keys, and it cannot subscribe to that id's credit.
+    let mut impostor = actor("a2", Some(&a1_config), &endpoint);
+    for (child, id) in [(&mut plain, "plain"), (&mut anonymous, "anonymous")] {
+        let status = exit_within(
+            child,
+            Duration::from_secs(60),
+            &dir.join(format!("{id}.log")),
+        );
+        assert!(!status.success(), "{id} joined without a certificate");
+    }
+    // a1's certificate putting `control` (only the learner may): nothing reaches a1.
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let address = RunAddress {
+            run_id: setup.run_id.clone(),
+            listen: Vec::new(),
+            connect: vec![endpoint.clone()],
+            zenoh_config: Some(a1_config.clone()),
+        };
+        let (session, keys): (_, Keys) = address.open().await.unwrap();
+        let config = csr_config::Config::load(&setup.config).unwrap();
+        let shapes = csr_learner::run_shapes(&config).unwrap();
+        let node = Node::new(session, keys.clone(), Codec::default(), shapes);
+        let control = node.publisher::<Control>(keys.control()).await.unwrap();
+        for _ in 0..5 {
+            control.put(&Control::Stop).await.unwrap();
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    });
+    let before = steps_of("a1");
+    wait_for("a1 to train on", Duration::from_secs(120), || {
+        steps_of("a1") >= before + 1000.0
+    });
+    // The impostor is still trying (it has a certificate, so it joined the session), and
+    // nothing it put under a2's id arrived: no stats, no liveliness token, no chunk.
+    assert!(
+        impostor.try_wait().unwrap().is_none(),
+        "the impostor gave up"
+    );
+    let rows = metrics(run_dir);
+    assert!(
+        rows.iter().all(|(_, key, _)| !key.starts_with("actor/a2/")),
+        "stats of the impostor reached the learner"
+    );
+    let text = log_text(log);
+    for never in [
+        "actor alive actor=a2",
+        "actor=a2 episode",
+        "actor=plain",
+        "actor=anonymous",
+    ] {
+        assert!(
+            !text.contains(never),
+            "{never} in the learner's log:\n{text}"
+        );
     }
 }

@@ -121,6 +121,15 @@ pub enum ProtocolError {
         #[source]
         source: zenoh::Error,
     },
+    /// A Zenoh configuration file (`--zenoh-config`) cannot be read or is not a valid Zenoh
+    /// configuration.
+    #[error("zenoh configuration {}: {reason}", path.display())]
+    ZenohConfig {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it (Zenoh's or the json5 parser's words).
+        reason: String,
+    },
     /// An operating-system call failed (e.g. finding a free port).
     #[error("cannot {action}: {source}")]
     Io {

@@ -1,6 +1,8 @@
-//! Zenoh session configuration: peers with explicit endpoints and no multicast scouting.
+//! Zenoh session configuration: peers with explicit endpoints and no multicast scouting, or
+//! whatever a Zenoh configuration file (`--zenoh-config`) says, under the endpoint flags.
 
 use std::net::TcpListener;
+use std::path::{Path, PathBuf};
 
 use zenoh::Config;
 
@@ -16,15 +18,82 @@ pub struct RunAddress {
     pub listen: Vec<String>,
     /// Endpoints to connect to, e.g. `tcp/<learner-host>:7447` (an actor).
     pub connect: Vec<String>,
+    /// A Zenoh configuration file (json5, Zenoh's own format) the session starts from.
+    pub zenoh_config: Option<PathBuf>,
 }
 
 impl RunAddress {
-    /// The run's keys and a peer session on these endpoints (see [`peer_config`]).
+    /// The run's keys and a session configured by [`session_config`](Self::session_config).
     pub async fn open(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
         let keys = Keys::new(&self.run_id)?;
-        let session = open(peer_config(&self.listen, &self.connect)?).await?;
+        let session = open(self.session_config()?).await?;
         Ok((session, keys))
     }
+
+    /// The session's configuration, in three layers, each over the one before:
+    /// 1. this crate's defaults ([`peer_config`]: peer mode, no multicast scouting, patient
+    ///    blocked publishers);
+    /// 2. every key the `zenoh_config` file sets (Zenoh validates the file and names what is
+    ///    wrong in it), e.g. TLS, access control, a router to connect to, `mode: "client"`;
+    /// 3. `listen` and `connect`, where not empty (the flags win over the file).
+    pub fn session_config(&self) -> Result<Config, ProtocolError> {
+        let Some(path) = &self.zenoh_config else {
+            return peer_config(&self.listen, &self.connect);
+        };
+        let mut config = config_file(path)?;
+        if !self.listen.is_empty() {
+            set(&mut config, "listen/endpoints", json_list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            set(&mut config, "connect/endpoints", json_list(&self.connect))?;
+        }
+        Ok(config)
+    }
+}
+
+/// The keys [`peer_config`] sets, with their values (json5), before any file or flag. No
+/// endpoints: a process listens only where it is told to (Zenoh's own default has every peer
+/// listen on a random TCP port of every interface, which gossip then tells other peers about:
+/// a direct way to an actor around the learner and its access control).
+fn defaults() -> [(&'static str, String); 5] {
+    [
+        ("listen/endpoints", "[]".into()),
+        ("connect/endpoints", "[]".into()),
+        ("mode", "\"peer\"".into()),
+        ("scouting/multicast/enabled", "false".into()),
+        (
+            "transport/link/tx/queue/congestion_control/block/wait_before_close",
+            BLOCK_BEFORE_CLOSE_MICROS.to_string(),
+        ),
+    ]
+}
+
+/// A Zenoh configuration file over [`defaults`]: the file's keys as Zenoh reads them, and
+/// each default the file does not set.
+fn config_file(path: &Path) -> Result<Config, ProtocolError> {
+    let bad = |reason: String| ProtocolError::ZenohConfig {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let mut config = Config::from_json5(&text).map_err(|e| bad(e.to_string()))?;
+    let tree: serde_json::Value = json5::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    for (key, value) in defaults() {
+        let in_file = key
+            .split('/')
+            .try_fold(&tree, |node, part| node.get(part))
+            .is_some();
+        if !in_file {
+            set(&mut config, key, value)?;
+        }
+    }
+    Ok(config)
+}
+
+fn set(config: &mut Config, key: &str, value: String) -> Result<(), ProtocolError> {
+    config
+        .insert_json5(key, &value)
+        .map_err(ProtocolError::zenoh("configuration"))
 }
 
 /// A peer-mode configuration that listens on `listen` and connects to `connect` (endpoints such
@@ -32,20 +101,11 @@ impl RunAddress {
 /// need, and blocked publishers patient ([`BLOCK_BEFORE_CLOSE_MICROS`]). Either list may be empty: the learner usually listens, actors connect.
 pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, ProtocolError> {
     let mut config = Config::default();
-    let set = |config: &mut Config, key: &str, value: String| {
-        config
-            .insert_json5(key, &value)
-            .map_err(ProtocolError::zenoh("configuration"))
-    };
-    set(&mut config, "mode", "\"peer\"".into())?;
-    set(&mut config, "scouting/multicast/enabled", "false".into())?;
+    for (key, value) in defaults() {
+        set(&mut config, key, value)?;
+    }
     set(&mut config, "listen/endpoints", json_list(listen))?;
     set(&mut config, "connect/endpoints", json_list(connect))?;
-    set(
-        &mut config,
-        "transport/link/tx/queue/congestion_control/block/wait_before_close",
-        BLOCK_BEFORE_CLOSE_MICROS.to_string(),
-    )?;
     Ok(config)
 }
 
@@ -56,17 +116,18 @@ pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, Prot
 /// gone is found by zenoh's lease (10 s) instead.
 pub const BLOCK_BEFORE_CLOSE_MICROS: u64 = 60_000_000;
 
-/// Checks a `--listen` or `--connect` value: a Zenoh endpoint `tcp/<host>:<port>` (TCP is the
-/// only link this build has). For `clap`'s `value_parser`, so a bad value is a usage error
-/// naming the flag.
+/// Checks a `--listen` or `--connect` value: a Zenoh endpoint `tcp/<host>:<port>` or
+/// `tls/<host>:<port>` (the links this build has; TLS needs its certificates from a
+/// `--zenoh-config` file). For `clap`'s `value_parser`, so a bad value is a usage error naming
+/// the flag.
 pub fn parse_endpoint(text: &str) -> Result<String, String> {
     let endpoint: zenoh::config::EndPoint = text
         .parse()
         .map_err(|e| format!("not a Zenoh endpoint (tcp/<host>:<port>): {e}"))?;
     let protocol = endpoint.protocol();
-    if protocol.as_str() != "tcp" {
+    if !["tcp", "tls"].contains(&protocol.as_str()) {
         return Err(format!(
-            "protocol {:?} is not built in; use tcp/<host>:<port>",
+            "protocol {:?} is not built in; use tcp/<host>:<port> or tls/<host>:<port>",
             protocol.as_str()
         ));
     }
@@ -115,15 +176,96 @@ mod tests {
         );
     }
 
+    fn address(file: &str) -> (RunAddress, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("csr-zenoh-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        static FILES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = FILES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let path = dir.join(format!("{n}.json5"));
+        std::fs::write(&path, file).unwrap();
+        let address = RunAddress {
+            run_id: "r".into(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            zenoh_config: Some(path.clone()),
+        };
+        (address, path)
+    }
+
+    #[test]
+    fn a_zenoh_config_file_sits_over_the_defaults_and_under_the_flags() {
+        let (mut address, _) = address(
+            r#"{
+                // json5: comments and unquoted keys
+                mode: "client",
+                connect: { endpoints: ["tcp/router:7447"] },
+                listen: { endpoints: ["tcp/0.0.0.0:7000"] },
+                transport: { link: { tx: { batch_size: 8192 } } },
+            }"#,
+        );
+        let config = address.session_config().unwrap();
+        let get = |config: &Config, key: &str| config.get_json(key).unwrap();
+        // Nothing said about where to listen: nowhere, not Zenoh's random port.
+        let (quiet, _) = self::address("{ mode: \"peer\" }");
+        assert_eq!(
+            get(&quiet.session_config().unwrap(), "listen/endpoints"),
+            "[]"
+        );
+        // The file's keys.
+        assert_eq!(get(&config, "mode"), "\"client\"");
+        assert_eq!(get(&config, "transport/link/tx/batch_size"), "8192");
+        assert_eq!(get(&config, "connect/endpoints"), r#"["tcp/router:7447"]"#);
+        // The defaults the file leaves alone.
+        assert_eq!(get(&config, "scouting/multicast/enabled"), "false");
+        assert_eq!(
+            get(
+                &config,
+                "transport/link/tx/queue/congestion_control/block/wait_before_close"
+            ),
+            BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        // The flags over the file.
+        address.connect = vec!["tcp/other:7447".into()];
+        let config = address.session_config().unwrap();
+        assert_eq!(get(&config, "connect/endpoints"), r#"["tcp/other:7447"]"#);
+        assert_eq!(get(&config, "listen/endpoints"), r#"["tcp/0.0.0.0:7000"]"#);
+    }
+
+    #[test]
+    fn a_bad_zenoh_config_file_is_refused_naming_the_file() {
+        for (file, why) in [
+            ("{ mode: ", ""),
+            ("{ no_such_key: 1 }", "no_such_key"),
+            (r#"{ mode: "nonsense" }"#, ""),
+        ] {
+            let (address, path) = address(file);
+            let err = address.session_config().unwrap_err().to_string();
+            assert!(err.contains(&path.display().to_string()), "{file}: {err}");
+            assert!(err.contains(why), "{file}: {err}");
+        }
+        let missing = RunAddress {
+            zenoh_config: Some("/no/such/zenoh.json5".into()),
+            ..address("{}").0
+        };
+        let err = missing.session_config().unwrap_err().to_string();
+        assert!(err.contains("/no/such/zenoh.json5"), "{err}");
+    }
+
     #[test]
     fn endpoints_are_tcp_host_and_port() {
-        for good in ["tcp/0.0.0.0:7447", "tcp/learner:7447", "tcp/[::1]:7447"] {
+        for good in [
+            "tcp/0.0.0.0:7447",
+            "tcp/learner:7447",
+            "tcp/[::1]:7447",
+            "tls/learner:7447",
+        ] {
             assert_eq!(parse_endpoint(good).as_deref(), Ok(good));
         }
         for (bad, why) in [
             ("7447", "not a Zenoh endpoint"),
             ("udp/1.2.3.4:7447", "protocol \"udp\""),
             ("tcp/1.2.3.4", "is not <host>:<port>"),
+            ("quic/1.2.3.4:7447", "protocol \"quic\""),
             ("tcp/host:99999", "is not <host>:<port>"),
         ] {
             let err = parse_endpoint(bad).unwrap_err();

@@ -1,0 +1,66 @@
+//! `--zenoh-config FILE` and `--connect`, shared by the commands that open a Zenoh session.
+
+use std::path::PathBuf;
+
+use anyhow::anyhow;
+use clap::Args;
+use csr_protocol::RunAddress;
+
+use crate::CliError;
+
+/// The `--zenoh-config` flag.
+#[derive(Debug, Clone, Args)]
+pub struct ZenohConfigArg {
+    /// A Zenoh configuration file (json5, Zenoh's own format): TLS and its certificates,
+    /// access control, a router, timeouts, buffer sizes. Its keys sit over csr's defaults
+    /// (peer mode, no multicast scouting); `--listen` and `--connect`, where given, win over
+    /// its endpoints. Examples in `deploy/zenoh/`.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl ZenohConfigArg {
+    /// The flag as arguments for a child process (`csr train` passes it on).
+    pub fn to_args(&self) -> Vec<std::ffi::OsString> {
+        match &self.zenoh_config {
+            Some(path) => vec!["--zenoh-config".into(), path.into()],
+            None => Vec::new(),
+        }
+    }
+}
+
+/// Where a process that joins a run (an actor, a probe) finds it.
+#[derive(Debug, Clone, Args)]
+pub struct JoinArgs {
+    /// Zenoh endpoint of the learner (or of a router), e.g. `tcp/127.0.0.1:7447`; may come
+    /// from the `--zenoh-config` file instead.
+    #[arg(long, required_unless_present = "zenoh_config", value_parser = csr_protocol::parse_endpoint)]
+    connect: Vec<String>,
+    #[command(flatten)]
+    zenoh: ZenohConfigArg,
+    /// Run id to join.
+    #[arg(long, default_value = "main")]
+    run_id: String,
+}
+
+impl JoinArgs {
+    /// The run's address (listening nowhere), [`checked`].
+    pub fn address(self) -> Result<RunAddress, CliError> {
+        checked(RunAddress {
+            run_id: self.run_id,
+            listen: Vec::new(),
+            connect: self.connect,
+            zenoh_config: self.zenoh.zenoh_config,
+        })
+    }
+}
+
+/// `address` once its session configuration has been built: a file that cannot be read, is
+/// not valid, or does not fit the endpoint flags is a usage error naming the flag, before
+/// anything starts.
+pub fn checked(address: RunAddress) -> Result<RunAddress, CliError> {
+    match address.session_config() {
+        Ok(_) => Ok(address),
+        Err(err) => Err(CliError::Usage(anyhow!("--zenoh-config: {err}"))),
+    }
+}
