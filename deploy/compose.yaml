@@ -1,7 +1,7 @@
 # A learner and any number of actors, each in its own container on a private network, over
 # mutual TLS with Zenoh access control. First build the image and the certificates:
 #   deploy/build-image.sh
-#   CSR_LEARNER_HOSTS=learner CSR_CERT_DIR=/run/secrets deploy/make-certs.sh deploy/certs --group compose-actor
+#   CSR_LEARNER_HOSTS=learner,localhost CSR_CERT_DIR=/run/secrets deploy/make-certs.sh deploy/certs --group compose-actor
 # then `docker-compose -f deploy/compose.yaml up --scale actor=4` (default: one actor).
 # Each actor's id is `actor-<container host name>-1`, unique per container. The actors share
 # the group certificate `compose-actor` (replicas of one service are one principal; see
@@ -9,7 +9,7 @@
 # other hosts, make them certificates of the same CA (README, "Zenoh configuration, TLS and
 # access control") and connect them to tls/<this host>:7447 (the port is published).
 # Environment: CSR_IMAGE (default csr:latest), CSR_CONFIG (default configs/antmaze-u.toml),
-# CSR_CERTS (default ./certs, next to this file), CSR_RUN_ARGS (extra learner flags).
+# CSR_CERTS (default ./certs, next to this file), CSR_PORT (the published port, default 7447).
 x-certs: &certs
   - source: ca.pem
   - source: learner.pem
@@ -28,7 +28,7 @@ services:
     image: ${CSR_IMAGE:-csr:latest}
     command: ["learner", "--config", "${CSR_CONFIG:-configs/antmaze-u.toml}", "--run-id", "compose",
               "--run-dir", "/runs/compose", "--zenoh-config", "/run/secrets/learner.json5"]
-    ports: ["7447:7447"]
+    ports: ["${CSR_PORT:-7447}:7447"]
     volumes: ["runs:/runs"]
     secrets: *certs
     stop_grace_period: 60s

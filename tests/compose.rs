@@ -1,0 +1,189 @@
+//! The docker compose deployment (`deploy/compose.yaml`): the image, mutual TLS, a scaled actor
+//! service, a killed actor restarted by compose, `stop` leaving a checkpoint that `csr eval`
+//! reads from the volume. Skipped, saying so, where no Docker engine or compose answers.
+
+use std::collections::HashSet;
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+mod common;
+
+use common::{CSR, repo, scratch};
+
+/// Whether `docker info` and `docker-compose version` both answer.
+fn docker_available() -> bool {
+    let answers = |program: &str, arg: &str| {
+        Command::new(program)
+            .arg(arg)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    answers("docker", "info") && answers("docker-compose", "version")
+}
+
+/// A compose project of this test, taken down with its volume when dropped.
+struct Project {
+    name: String,
+    env: Vec<(&'static str, String)>,
+}
+
+impl Project {
+    fn compose(&self, args: &[&str]) -> Output {
+        Command::new("docker-compose")
+            .arg("-f")
+            .arg(repo().join("deploy/compose.yaml"))
+            .args(["-p", &self.name])
+            .args(args)
+            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())))
+            .output()
+            .unwrap()
+    }
+
+    fn logs(&self, service: &str) -> String {
+        let out = self.compose(&["logs", "--no-color", service]);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+}
+
+impl Drop for Project {
+    fn drop(&mut self) {
+        let _ = self.compose(&["down", "-v", "-t", "5"]);
+    }
+}
+
+/// The distinct actor ids the learner has logged as alive.
+fn actors_alive(learner_log: &str) -> HashSet<String> {
+    learner_log
+        .lines()
+        .filter_map(|l| l.split("actor alive actor=").nth(1))
+        .map(|id| id.trim().to_string())
+        .collect()
+}
+
+fn wait_for(what: &str, timeout: Duration, project: &Project, mut done: impl FnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !done() {
+        assert!(
+            Instant::now() < deadline,
+            "timed out waiting for {what}; learner log:\n{}",
+            project.logs("learner")
+        );
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
+fn run_ok(command: &mut Command, what: &str) -> Output {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{what} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+#[test]
+fn compose_trains_over_tls_restarts_a_killed_actor_and_stops_with_a_checkpoint() {
+    if !docker_available() {
+        eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
+        return;
+    }
+    let dir = scratch("compose");
+    let pid = std::process::id();
+    let image = format!("csr-test:{pid}");
+    run_ok(
+        Command::new(repo().join("deploy/build-image.sh"))
+            .arg(CSR)
+            .env("CSR_IMAGE", &image),
+        "build-image.sh",
+    );
+    let certs = dir.join("certs");
+    run_ok(
+        Command::new(repo().join("deploy/make-certs.sh"))
+            .arg(&certs)
+            .args(["--group", "compose-actor"])
+            .env("CSR_LEARNER_HOSTS", "learner,localhost")
+            .env("CSR_CERT_DIR", "/run/secrets"),
+        "make-certs.sh",
+    );
+    let port = csr_protocol::free_loopback_endpoint().unwrap();
+    let port = port.rsplit(':').next().unwrap().to_string();
+    let project = Project {
+        name: format!("csrtest{pid}"),
+        env: vec![
+            ("CSR_IMAGE", image.clone()),
+            ("CSR_CERTS", certs.to_str().unwrap().to_string()),
+            ("CSR_CONFIG", "configs/pointmaze-u.toml".into()),
+            ("CSR_PORT", port),
+        ],
+    };
+    let up = project.compose(&["up", "-d", "--scale", "actor=2"]);
+    assert!(
+        up.status.success(),
+        "{}",
+        String::from_utf8_lossy(&up.stderr)
+    );
+    wait_for("two actors", Duration::from_secs(180), &project, || {
+        actors_alive(&project.logs("learner")).len() >= 2
+    });
+    // One actor's process killed (a crash: `docker kill` would count as a manual stop, which
+    // restart policies leave alone): compose starts it again (restart: unless-stopped) and it
+    // rejoins with the newest weights.
+    let container = format!("{}_actor_1", project.name);
+    let inspect = run_ok(
+        Command::new("docker").args(["inspect", "-f", "{{.State.Pid}}", &container]),
+        "docker inspect",
+    );
+    let actor_pid = String::from_utf8_lossy(&inspect.stdout).trim().to_string();
+    run_ok(Command::new("kill").args(["-9", &actor_pid]), "kill -9");
+    // The container keeps its host name, so the actor comes back under the same id: as a
+    // new instance ("actor restarted") or, if its liveliness token arrives first, "actor back".
+    wait_for(
+        "the killed actor back",
+        Duration::from_secs(120),
+        &project,
+        || {
+            let log = project.logs("learner");
+            log.split_once("actor left").is_some_and(|(_, after)| {
+                ["actor alive", "actor back", "actor restarted"]
+                    .iter()
+                    .any(|line| after.contains(line))
+            })
+        },
+    );
+    let stop = project.compose(&["stop", "-t", "60"]);
+    assert!(
+        stop.status.success(),
+        "{}",
+        String::from_utf8_lossy(&stop.stderr)
+    );
+    let log = project.logs("learner");
+    let stopped = log
+        .lines()
+        .find_map(|l| l.split("learner stopped steps=").nth(1))
+        .unwrap_or_else(|| panic!("the learner did not stop cleanly:\n{log}"));
+    let steps: u64 = stopped.split_whitespace().next().unwrap().parse().unwrap();
+    assert!(steps >= 500, "only {steps} steps trained:\n{log}");
+    let eval = run_ok(
+        Command::new("docker").args([
+            "run",
+            "--rm",
+            "-v",
+            &format!("{}_runs:/runs", project.name),
+            &image,
+            "eval",
+            "--checkpoint",
+            "/runs/compose",
+            "--episodes",
+            "1",
+        ]),
+        "csr eval in a container",
+    );
+    let text = String::from_utf8_lossy(&eval.stdout);
+    assert!(text.contains("pointmaze-u: policy version"), "{text}");
+    drop(project);
+    let _ = Command::new("docker").args(["rmi", &image]).output();
+    let _ = std::fs::remove_dir_all(Path::new(&dir));
+}
