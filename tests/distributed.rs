@@ -492,12 +492,22 @@ fn intake_counters(run_dir: &Path) -> (f64, f64) {
     (last("transport/rejected_messages"), last("replay/low_size"))
 }
 
+/// The hello of the Rust test client `tester`, instance `instance`.
+fn tester_hello(shapes: &csr_protocol::Shapes, instance: u64) -> csr_protocol::Hello {
+    csr_protocol::Hello {
+        protocol_version: csr_protocol::PROTOCOL_VERSION,
+        actor_id: "tester".into(),
+        instance,
+        shapes: shapes.clone(),
+        host: "localhost".into(),
+        pid: std::process::id(),
+    }
+}
+
 #[test]
 fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     use csr_protocol::bench::sample_chunk;
-    use csr_protocol::{
-        ActorStats, Codec, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION, open, peer_config,
-    };
+    use csr_protocol::{ActorStats, Codec, EpisodeChunk, Keys, Node, open, peer_config};
 
     let setup = LearnerSetup::new("intake");
     let LearnerSetup {
@@ -523,14 +533,7 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
             .unwrap();
         let keys = Keys::new(run_id).unwrap();
         let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
-        let hello = Hello {
-            protocol_version: PROTOCOL_VERSION,
-            actor_id: "tester".into(),
-            instance: 1,
-            shapes: shapes.clone(),
-            host: "localhost".into(),
-            pid: std::process::id(),
-        };
+        let hello = tester_hello(&shapes, 1);
         node.fetch_latest_bundle(&hello, Duration::from_secs(60))
             .await
             .unwrap();
@@ -637,9 +640,7 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
 #[test]
 fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_received() {
     use csr_protocol::bench::sample_chunk;
-    use csr_protocol::{
-        Codec, Credit, EpisodeChunk, Hello, Keys, Node, PROTOCOL_VERSION, open, peer_config,
-    };
+    use csr_protocol::{Codec, Credit, EpisodeChunk, Keys, Node, open, peer_config};
 
     let setup = LearnerSetup::new("window");
     let config = csr_config::Config::load(&setup.config).unwrap();
@@ -655,14 +656,7 @@ fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_receive
             .unwrap();
         let keys = Keys::new(&setup.run_id).unwrap();
         let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
-        let hello = Hello {
-            protocol_version: PROTOCOL_VERSION,
-            actor_id: "tester".into(),
-            instance: 7,
-            shapes: shapes.clone(),
-            host: "localhost".into(),
-            pid: std::process::id(),
-        };
+        let hello = tester_hello(&shapes, 7);
         let credit = node
             .subscribe_latest::<Credit>(keys.credit("tester").unwrap())
             .await
