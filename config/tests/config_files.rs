@@ -48,8 +48,8 @@ fn shipped_values_follow_tables_two_and_three() {
 }
 
 #[test]
-fn the_defaults_are_the_antmaze_u_file() {
-    let file = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
+fn the_defaults_are_the_papers_antmaze_u_values() {
+    let file = Config::load(configs_dir().join("ablations/antmaze-u-paper.toml")).unwrap();
     let defaults = Config::from_toml_str("version = 1", "defaults").unwrap();
     assert_eq!(file, defaults);
 }
@@ -172,7 +172,7 @@ fn xy_subgoals_need_a_two_dimensional_subgoal_space() {
         .to_string();
     assert!(message.contains("representation.causal_dim"), "{message}");
     let bad_mode = antmaze_u_text().replace(
-        "intrinsic_reward = \"frozen\"",
+        "intrinsic_reward = \"recomputed\"",
         "intrinsic_reward = \"stale\"",
     );
     let message = Config::from_toml_str(&bad_mode, "mode.toml")
