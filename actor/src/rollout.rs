@@ -2,6 +2,7 @@
 //! actor process publishes what it returns, and `csr eval` runs it in evaluation mode.
 
 use csr_agent::counts::scale_into_box;
+use csr_agent::subgoal_space;
 use csr_config::{Config, CountBound};
 use csr_protocol::{EpisodeChunk, HighLevelDecision};
 use csr_tasks::{Task, TaskError};
@@ -213,9 +214,7 @@ pub fn run_episode(
         chunk.success = outcome.success;
 
         // Line 10, for the next step: sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1}).
-        for ((sg, now), next) in subgoal.iter_mut().zip(&z).zip(&z_next) {
-            *sg += now - next;
-        }
+        subgoal_space::advance(&mut subgoal, &z, &z_next);
         obs = step.obs;
         z = z_next;
         let done = step.terminated || step.truncated;

@@ -45,6 +45,33 @@ impl SubgoalEncoder {
     }
 }
 
+/// The subgoal transition of Algorithm 1, line 10, in place on one subgoal:
+/// `sg_{t+1} = sg_t + z_t - z_{t+1}`, with `z = phi(s)` in the subgoal space. A relative
+/// subgoal keeps pointing at the same target `z_t + sg_t` while the robot moves; applied over
+/// several steps it telescopes to `sg_0 + z_0 - z_k`. Actors, the learner's relabelling and
+/// HIRO's correction all step subgoals with this function.
+///
+/// # Panics
+/// When the three slices differ in length (a caller's shape bug).
+pub fn advance(subgoal: &mut [f32], z: &[f32], z_next: &[f32]) {
+    assert!(
+        subgoal.len() == z.len() && z.len() == z_next.len(),
+        "subgoal transition of {} numbers with z of {} and z' of {}",
+        subgoal.len(),
+        z.len(),
+        z_next.len()
+    );
+    for ((sg, now), next) in subgoal.iter_mut().zip(z).zip(z_next) {
+        *sg += now - next;
+    }
+}
+
+/// The low-level reward for arriving with `next_subgoal` still to go (the paper's
+/// `-||sg_{t+1}||_2`, i.e. minus the distance left to the target).
+pub fn low_level_reward(next_subgoal: &[f32]) -> f32 {
+    -next_subgoal.iter().map(|x| x * x).sum::<f32>().sqrt()
+}
+
 /// The first two numbers of each `obs_dim`-wide row: the robot's xy in every maze task.
 pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
     if obs_dim < 2 {
@@ -62,6 +89,23 @@ pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_subgoal_keeps_its_target_and_its_reward_is_the_distance_left() {
+        // Target z + sg = (4, 3); the robot moves from z = (1, 2) to (2, 4).
+        let mut sg = [3.0, 1.0];
+        advance(&mut sg, &[1.0, 2.0], &[2.0, 4.0]);
+        assert_eq!(sg, [2.0, -1.0]);
+        assert_eq!([2.0 + sg[0], 4.0 + sg[1]], [4.0, 3.0], "the same target");
+        assert_eq!(low_level_reward(&[3.0, -4.0]), -5.0);
+        assert_eq!(low_level_reward(&[0.0, 0.0]), 0.0);
+    }
+
+    #[test]
+    #[should_panic(expected = "subgoal transition")]
+    fn a_subgoal_of_another_width_than_z_is_a_bug() {
+        advance(&mut [0.0; 2], &[0.0; 3], &[0.0; 3]);
+    }
 
     #[test]
     fn xy_takes_the_first_two_numbers_of_each_row() {

@@ -10,7 +10,7 @@
 //! ```
 
 use csr_agent::AgentError;
-use csr_agent::subgoal_space::SubgoalEncoder;
+use csr_agent::subgoal_space::{self, SubgoalEncoder};
 use csr_agent::td3::Batch as Td3Batch;
 use rand::Rng;
 
@@ -54,15 +54,12 @@ impl LowLevelBatch {
         let z_next = subgoals.encode(&self.raw.next_obs)?;
         let k = self.subgoal_dim;
         self.next_subgoal.clear();
+        self.next_subgoal.extend_from_slice(&self.raw.extra);
         for (row, reward) in self.raw.reward.iter_mut().enumerate() {
-            let mut norm2 = 0.0;
-            for d in 0..k {
-                let i = row * k + d;
-                let next = self.raw.extra[i] + z[i] - z_next[i];
-                self.next_subgoal.push(next);
-                norm2 += next * next;
-            }
-            *reward = -f32::sqrt(norm2);
+            let rows = row * k..(row + 1) * k;
+            let next = &mut self.next_subgoal[rows.clone()];
+            subgoal_space::advance(next, &z[rows.clone()], &z_next[rows]);
+            *reward = subgoal_space::low_level_reward(next);
         }
         concat_rows(&self.raw.obs, obs_dim, &self.raw.extra, k, &mut self.obs);
         concat_rows(

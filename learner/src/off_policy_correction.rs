@@ -20,6 +20,7 @@
 //! column, laid out by [`Segment`] ([`crate::segment`]).
 
 use csr_agent::AgentError;
+use csr_agent::subgoal_space;
 use csr_agent::td3::ActionBounds;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -124,10 +125,11 @@ impl OffPolicyCorrection {
                 let g = &candidates[(row * c + cand) * sd..][..sd];
                 for i in 0..h {
                     inputs.extend_from_slice(&states[i * od..(i + 1) * od]);
+                    // The candidate stepped from the segment's start to its i-th state.
                     let z_i = &z_segment[(row * h + i) * sd..][..sd];
-                    for d in 0..sd {
-                        inputs.push(g[d] + z_start[row * sd + d] - z_i[d]);
-                    }
+                    let at = inputs.len();
+                    inputs.extend_from_slice(g);
+                    subgoal_space::advance(&mut inputs[at..], &z_start[row * sd..][..sd], z_i);
                 }
             }
         }

@@ -22,6 +22,7 @@
 //! 4. builds the TD3 inputs `(s_t, sg_t)` and `(s_{t+1}, sg_{t+1})` with [`concat_rows`].
 //!
 //! ```
+//! use csr_agent::subgoal_space;
 //! use csr_learner::replay::{Batch, ReplayBuffer, ReplaySpec, Transition, concat_rows};
 //! use rand::{SeedableRng, rngs::StdRng};
 //!
@@ -45,9 +46,11 @@
 //! let phi = |s: &[f32]| -> Vec<f32> { s.chunks_exact(3).flat_map(|s| [s[0], s[1]]).collect() };
 //! let (z, z_next) = (phi(&batch.obs), phi(&batch.next_obs));
 //! let sg = &batch.extra;
-//! let sg_next: Vec<f32> = (0..sg.len()).map(|i| sg[i] + z[i] - z_next[i]).collect();
-//! for (reward, d) in batch.reward.iter_mut().zip(sg_next.chunks_exact(2)) {
-//!     *reward = -(d[0] * d[0] + d[1] * d[1]).sqrt();
+//! let mut sg_next = sg.clone();
+//! for (row, reward) in batch.reward.iter_mut().enumerate() {
+//!     let next = &mut sg_next[2 * row..2 * row + 2];
+//!     subgoal_space::advance(next, &z[2 * row..2 * row + 2], &z_next[2 * row..2 * row + 2]);
+//!     *reward = subgoal_space::low_level_reward(next);
 //! }
 //! assert!(batch.reward.iter().all(|&r| r == 0.0)); // the subgoal was reached exactly
 //!
