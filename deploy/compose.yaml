@@ -26,8 +26,10 @@ x-actor-certs: &actor-certs
 services:
   learner:
     image: ${CSR_IMAGE:-csr:latest}
+    # --resume-existing: a restarted container goes on from the checkpoint in the volume.
     command: ["learner", "--config", "${CSR_CONFIG:-configs/antmaze-u.toml}", "--run-id", "compose",
-              "--run-dir", "/runs/compose", "--zenoh-config", "/run/secrets/learner.json5"]
+              "--run-dir", "/runs/compose", "--resume-existing",
+              "--zenoh-config", "/run/secrets/learner.json5"]
     ports: ["${CSR_PORT:-7447}:7447"]
     volumes: ["runs:/runs"]
     secrets: *certs

@@ -7,6 +7,7 @@ use csr_protocol::RunAddress;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
+use crate::device_arg::DeviceArg;
 use crate::run_folder::{self, RunDirArg, RunRecord};
 use crate::zenoh_arg::{self, ZenohConfigArg};
 
@@ -38,6 +39,8 @@ pub struct LearnerArgs {
     /// Seed of the run (overrides `learner.seed`).
     #[arg(long)]
     seed: Option<u64>,
+    #[command(flatten)]
+    device: DeviceArg,
 }
 
 /// Runs `csr learner`.
@@ -52,9 +55,9 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
         connect: args.connect,
         zenoh_config: args.zenoh.zenoh_config,
     })?;
-    let (config, resumed_at) = match &args.run.resume {
+    let (config, resumed_at) = match args.run.resume_from() {
         Some(dir) => {
-            let (config, steps) = run_folder::resumed_config(dir, args.steps)?;
+            let (config, steps) = run_folder::resumed_config(&dir, args.steps)?;
             (config, Some(steps))
         }
         None => {
@@ -93,6 +96,7 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
         address,
         run_dir,
         resume,
+        backend: args.device.device,
     };
     let summary = run(&options, stop).map_err(|e| match e {
         // A checkpoint that cannot be resumed is the flag's fault.

@@ -6,6 +6,7 @@
 mod actor;
 mod bench;
 mod config_arg;
+mod device_arg;
 mod eval;
 mod learner;
 mod log_file;

@@ -59,9 +59,26 @@ pub struct RunDirArg {
         conflicts_with_all = ["run_dir", "overwrite", "config", "overrides", "seed"]
     )]
     pub resume: Option<PathBuf>,
+    /// With `--run-dir`: when that folder holds a run with a checkpoint, go on with it as
+    /// `--resume` would (the checkpoint's config and seed, not `--config`, `--set` or
+    /// `--seed`); when it holds no run, start one there. For a learner that a supervisor
+    /// (compose, systemd) restarts with the same command line.
+    #[arg(long, requires = "run_dir", conflicts_with_all = ["overwrite", "resume"])]
+    pub resume_existing: bool,
 }
 
 impl RunDirArg {
+    /// The folder to go on from: `--resume`'s, or with `--resume-existing` `--run-dir`'s when
+    /// it holds a checkpoint. `None`: a new run.
+    pub fn resume_from(&self) -> Option<PathBuf> {
+        self.resume.clone().or_else(|| {
+            let dir = self.run_dir.as_ref().filter(|_| self.resume_existing)?;
+            let state = csr_learner::checkpoint::checkpoint_dir(dir)
+                .join(csr_learner::checkpoint::STATE_FILE);
+            state.exists().then(|| dir.clone())
+        })
+    }
+
     /// The run folder of a run of `config` (`--resume`, `--run-dir`, or [`default_path`] now).
     pub fn path(&self, config: &Config) -> PathBuf {
         self.resume

@@ -9,6 +9,7 @@ use clap::Args;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
+use crate::device_arg::DeviceArg;
 use crate::run_folder::{self, RunDirArg};
 use crate::zenoh_arg::ZenohConfigArg;
 
@@ -33,6 +34,9 @@ pub struct TrainArgs {
     /// loopback ones).
     #[command(flatten)]
     zenoh: ZenohConfigArg,
+    /// Passed on to the learner (actors stay on the CPU).
+    #[command(flatten)]
+    device: DeviceArg,
 }
 
 /// Runs `csr train`.
@@ -40,7 +44,8 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     if args.actors == 0 {
         return Err(CliError::Usage(anyhow!("--actors must be at least 1")));
     }
-    let config = match &args.run.resume {
+    let resume_from = args.run.resume_from();
+    let config = match &resume_from {
         // Checked here too, so that a bad folder is refused before anything starts.
         Some(dir) => run_folder::resumed_config(dir, args.steps)?.0,
         None => {
@@ -52,7 +57,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         }
     };
     let run_dir = args.run.path(&config);
-    if args.run.resume.is_none() {
+    if resume_from.is_none() {
         // Refused here, before anything starts; the learner then finds the folder free.
         run_folder::claim(&run_dir, args.run.overwrite)?;
     }
@@ -73,8 +78,9 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         )
         .arg("learner")
         .args(["--run-id", &run_id, "--listen", &endpoint])
-        .args(args.zenoh.to_args());
-    if args.run.resume.is_some() {
+        .args(args.zenoh.to_args())
+        .args(args.device.to_args());
+    if resume_from.is_some() {
         learner.arg("--resume").arg(&run_dir);
     } else {
         learner
@@ -85,7 +91,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     if let Some(steps) = args.steps {
         learner.args(["--steps", &steps.to_string()]);
     }
-    if let Some(seed) = args.seed {
+    if let (Some(seed), None) = (args.seed, &resume_from) {
         learner.args(["--seed", &seed.to_string()]);
     }
     let mut learner = learner.spawn().context("starting the learner")?;

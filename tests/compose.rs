@@ -1,6 +1,7 @@
 //! The docker compose deployment (`deploy/compose.yaml`): the image, mutual TLS, a scaled actor
-//! service, a killed actor restarted by compose, `stop` leaving a checkpoint that `csr eval`
-//! reads from the volume. Skipped, saying so, where no Docker engine or compose answers.
+//! service, a killed actor restarted by compose, an actor cut off the network for 20 s and
+//! taken back, a restarted learner container going on from its checkpoint in the volume,
+//! `stop` leaving a checkpoint that `csr eval` reads from the volume. Skipped, saying so, where no Docker engine or compose answers.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -85,7 +86,7 @@ fn run_ok(command: &mut Command, what: &str) -> Output {
 }
 
 #[test]
-fn compose_trains_over_tls_restarts_a_killed_actor_and_stops_with_a_checkpoint() {
+fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_restart() {
     if !docker_available() {
         eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
         return;
@@ -152,6 +153,86 @@ fn compose_trains_over_tls_restarts_a_killed_actor_and_stops_with_a_checkpoint()
                     .any(|line| after.contains(line))
             })
         },
+    );
+    // The other actor cut off the network for 20 s. A put towards it blocks the learner's
+    // loop until zenoh gives up on the link: within the cut (5 s for the learner; with the 60 s
+    // of the other processes one cut actor stopped the run for a minute). The learner lets the
+    // actor go and takes it back when it reconnects; nothing it sent before the cut is taken
+    // twice (the intake refuses a chunk that does not come after the last one taken).
+    let cut = format!("{}_actor_2", project.name);
+    let network = format!("{}_default", project.name);
+    let inspect = run_ok(
+        Command::new("docker").args(["inspect", "-f", "{{.Config.Hostname}}", &cut]),
+        "docker inspect",
+    );
+    let cut_id = format!(
+        "actor-{}-1",
+        String::from_utf8_lossy(&inspect.stdout).trim()
+    );
+    let left = format!("actor left actor={cut_id}");
+    let left_before = project.logs("learner").matches(&left).count();
+    let actor_log = run_ok(Command::new("docker").args(["logs", &cut]), "docker logs");
+    // `docker logs` replays the container's stderr, where csr logs, on its own stderr.
+    let zid = String::from_utf8_lossy(&actor_log.stderr)
+        .split("Using ZID: ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .map(str::to_string)
+        .expect("the actor logs its zenoh id");
+    let gave_up = format!("network message to {zid}. Closing transport");
+    run_ok(
+        Command::new("docker").args(["network", "disconnect", &network, &cut]),
+        "docker network disconnect",
+    );
+    let cut_at = Instant::now();
+    wait_for(
+        "the learner giving up on the cut link during the cut",
+        Duration::from_secs(20),
+        &project,
+        || project.logs("learner").contains(&gave_up),
+    );
+    std::thread::sleep(Duration::from_secs(20).saturating_sub(cut_at.elapsed()));
+    run_ok(
+        Command::new("docker").args(["network", "connect", &network, &cut]),
+        "docker network connect",
+    );
+    wait_for(
+        "the cut actor let go and back",
+        Duration::from_secs(120),
+        &project,
+        || {
+            let log = project.logs("learner");
+            log.matches(&left).count() > left_before
+                && log.rsplit_once(&left).is_some_and(|(_, after)| {
+                    ["actor alive", "actor back", "actor restarted"]
+                        .iter()
+                        .any(|line| after.contains(&format!("{line} actor={cut_id}")))
+                })
+        },
+    );
+    // The learner container restarted (SIGTERM, so it checkpoints first): the same command
+    // line, with `--resume-existing`, goes on from the checkpoint in the volume, and the
+    // actors, which kept their networks, join it again.
+    let restart = project.compose(&["restart", "-t", "60", "learner"]);
+    assert!(
+        restart.status.success(),
+        "{}",
+        String::from_utf8_lossy(&restart.stderr)
+    );
+    wait_for(
+        "the restarted learner resumed with actors",
+        Duration::from_secs(180),
+        &project,
+        || {
+            let log = project.logs("learner");
+            log.rsplit_once("resuming from the checkpoint")
+                .is_some_and(|(_, after)| !actors_alive(after).is_empty())
+        },
+    );
+    let log = project.logs("learner");
+    assert!(
+        !log.contains("Duplicate"),
+        "a chunk was taken twice or replayed:\n{log}"
     );
     let stop = project.compose(&["stop", "-t", "60"]);
     assert!(

@@ -852,13 +852,15 @@ fn an_actor_paused_past_the_lease_gets_credit_again() {
 }
 
 #[test]
-fn a_bad_endpoint_or_an_unwritable_run_folder_exits_with_code_2_naming_the_flag() {
+fn a_bad_endpoint_device_or_an_unwritable_run_folder_exits_with_code_2_naming_the_flag() {
     let dir = scratch("bad-endpoint");
     let config = small_config(&dir);
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (&["learner", "--listen", "udp/0.0.0.0:7447"], "--listen"),
         (&["learner", "--connect", "tcp/nohost"], "--connect"),
         (&["actor", "--connect", "7447"], "--connect"),
+        // A backend no build has: the message names the flag and what this build has.
+        (&["learner", "--device", "tpu"], "--device"),
     ];
     for (args, flag) in cases {
         let out = Command::new(CSR)
@@ -992,11 +994,16 @@ fn a_learner_killed_after_a_checkpoint_resumes_with_one_series_of_metrics() {
     std::fs::write(&replay, bytes).unwrap();
     let empty = dir.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 5] = [
         (
             &["--resume", run_dir.to_str().unwrap()],
             "low_replay.bin: damaged",
         ),
+        (
+            &["--run-dir", run_dir.to_str().unwrap(), "--resume-existing"],
+            "low_replay.bin: damaged",
+        ),
+        (&["--resume-existing"], "--run-dir"),
         (&["--resume", empty.to_str().unwrap()], "--resume"),
         (
             &["--resume", run_dir.to_str().unwrap(), "--seed", "3"],
@@ -1021,7 +1028,14 @@ fn actors_keep_their_networks_through_a_learner_restart_and_rejoin_the_resumed_o
         run_id,
         ..
     } = &setup;
-    let mut learner = setup.spawn_learner(&["--set", "learner.checkpoint_every_steps=1000"]);
+    // The command line a supervisor (compose, systemd) repeats on every restart: the first
+    // start finds no run and starts one; the restart below finds its checkpoint.
+    let supervised = [
+        "--set",
+        "learner.checkpoint_every_steps=1000",
+        "--resume-existing",
+    ];
+    let mut learner = setup.spawn_learner(&supervised);
     let mut actors = [setup.spawn_actor("a"), setup.spawn_actor("b")];
     wait_for(
         "a checkpoint past the warm-up",
@@ -1044,18 +1058,13 @@ fn actors_keep_their_networks_through_a_learner_restart_and_rejoin_the_resumed_o
     let saved = checkpoint_steps(run_dir).unwrap();
     let total = saved + 2000;
     let resumed_log = dir.join("resumed.log");
-    let mut resumed = spawn(
-        &[
-            "learner",
-            "--resume",
-            run_dir.to_str().unwrap(),
-            "--listen",
-            endpoint,
-            "--run-id",
-            run_id,
-            "--steps",
-            &total.to_string(),
-        ],
+    let total_flag = total.to_string();
+    let mut resumed = spawn_learner(
+        &setup.config,
+        endpoint,
+        run_id,
+        run_dir,
+        &[&supervised[..], &["--steps", &total_flag]].concat(),
         &resumed_log,
     );
     let status = exit_within(&mut resumed, Duration::from_secs(240), &resumed_log);

@@ -101,6 +101,7 @@ pub struct Td3 {
     updates: u64,
     /// Coefficient of `E[u^2]` in the actor loss, `u` the pre-tanh actions (0: plain TD3).
     pre_tanh_penalty: f32,
+    backend: crate::device::Backend,
 }
 
 impl Td3 {
@@ -139,6 +140,7 @@ impl Td3 {
             rng: TrainingRng::seed_from_u64(seed),
             updates: 0,
             pre_tanh_penalty: 0.0,
+            backend,
         }
     }
 
@@ -161,6 +163,11 @@ impl Td3 {
     /// Sizes and bounds of the policy (what [`PolicyNet::from_bytes`] needs).
     pub fn spec(&self) -> &PolicySpec {
         &self.spec
+    }
+
+    /// The backend the networks train on.
+    pub fn backend(&self) -> crate::device::Backend {
+        self.backend
     }
 
     /// Gradient updates done so far.

@@ -20,6 +20,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use csr_agent::device::Backend;
 use csr_config::Config;
 use csr_protocol::{Bundle, CountSnapshot, Shapes};
 use serde::{Deserialize, Serialize};
@@ -463,15 +464,18 @@ fn read_resumable_state(dir: &Path) -> Result<CheckpointState, CheckpointError> 
     Ok(state)
 }
 
-/// The trainer of a run folder's checkpoint, exactly as it was saved, with the checkpoint's
-/// config and state file: what `--resume` starts from. Every file is checked against its
-/// checksum first.
+/// The trainer of a run folder's checkpoint, exactly as it was saved, its networks on
+/// `backend`, with the checkpoint's config and state file: what `--resume` starts from. Every
+/// file is checked against its checksum first.
 ///
 /// # Errors
 /// [`CheckpointError::Invalid`] naming the file for a checkpoint of another format (format 1
 /// holds networks only: it can be evaluated, not resumed), a damaged file, or training state
 /// that does not fit the config.
-pub fn resume(run_dir: &Path) -> Result<(Trainer, CheckpointState), CheckpointError> {
+pub fn resume(
+    run_dir: &Path,
+    backend: Backend,
+) -> Result<(Trainer, CheckpointState), CheckpointError> {
     let dir = checkpoint_dir(run_dir);
     let state = read_resumable_state(&dir)?;
     let config = load_config(&dir)?;
@@ -483,7 +487,7 @@ pub fn resume(run_dir: &Path) -> Result<(Trainer, CheckpointState), CheckpointEr
         path: dir.join(CONFIG_FILE),
         why: e.to_string(),
     })?;
-    let trainer = Trainer::restore(&config, shapes, |name| {
+    let trainer = Trainer::restore(&config, shapes, backend, |name| {
         contents.remove(name).unwrap_or_default()
     })
     .map_err(|e| CheckpointError::Invalid {
@@ -517,7 +521,7 @@ mod tests {
     fn trainer(seed: u64) -> Trainer {
         let (mut config, shapes) = crate::trainer::tests::small_run();
         config.learner.seed = seed;
-        Trainer::new(&config, shapes).unwrap()
+        Trainer::new(&config, shapes, Backend::default()).unwrap()
     }
 
     /// The low-level actor a reader of `run_dir` finds (the config must load too).
@@ -594,10 +598,10 @@ mod tests {
         let mut config = config;
         config.task.name = "pointmaze-u".into();
         let shapes = crate::node::run_shapes(&config).unwrap();
-        let trainer = Trainer::new(&config, shapes.clone()).unwrap();
+        let trainer = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
         let saved = save(&trainer, run_dir).unwrap();
         assert!(saved.bytes > 0 && saved.seconds >= 0.0);
-        let (resumed, state) = resume(run_dir).unwrap();
+        let (resumed, state) = resume(run_dir, Backend::default()).unwrap();
         assert_eq!(state.format, FORMAT);
         assert!(resumed.network_files().unwrap() == trainer.network_files().unwrap());
         assert_eq!(resumed.replay_sizes(), trainer.replay_sizes());
@@ -608,7 +612,10 @@ mod tests {
         let mut bytes = std::fs::read(&replay).unwrap();
         bytes[40] ^= 1;
         std::fs::write(&replay, &bytes).unwrap();
-        for err in [resume(run_dir).err().unwrap(), verify(run_dir).unwrap_err()] {
+        for err in [
+            resume(run_dir, Backend::default()).err().unwrap(),
+            verify(run_dir).unwrap_err(),
+        ] {
             let text = err.to_string();
             assert!(
                 text.contains(state_files::HIGH_REPLAY) && text.contains("damaged"),
@@ -622,7 +629,10 @@ mod tests {
         let state_path = saved.path.join(STATE_FILE);
         std::fs::write(&state_path, "version = 0\nenv_steps = 0\nepisodes = 0\n").unwrap();
         assert!(load_bundle(run_dir, shapes, 1.0).is_ok());
-        let text = resume(run_dir).err().unwrap().to_string();
+        let text = resume(run_dir, Backend::default())
+            .err()
+            .unwrap()
+            .to_string();
         assert!(
             text.contains("format 1") && text.contains("csr eval"),
             "{text}"

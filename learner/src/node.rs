@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use csr_agent::device::Backend;
 use csr_config::Config;
 use csr_protocol::{
     ActorStats, AliveWatcher, BundleServer, Codec, Control, Credit, EpisodeChunk, EvalRequest,
@@ -58,6 +59,8 @@ pub struct LearnerOptions {
     /// Whether to go on from the run folder's checkpoint (`--resume`) instead of starting
     /// afresh; `config` is then the checkpoint's, with at most `total_env_steps` changed.
     pub resume: bool,
+    /// Where the networks train (`--device`; actors always run on the CPU).
+    pub backend: Backend,
 }
 
 /// What the learner did, when it stops.
@@ -222,7 +225,7 @@ impl<'a> Learner<'a> {
             .worker_threads(1)
             .enable_all()
             .build()?;
-        let (session, keys) = runtime.block_on(options.address.open())?;
+        let (session, keys) = runtime.block_on(options.address.open_learner())?;
         let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
         let info = RunInfo {
             protocol_version: csr_protocol::PROTOCOL_VERSION,
@@ -247,8 +250,8 @@ impl<'a> Learner<'a> {
             })
         })?;
         let (trainer, metrics) = if options.resume {
-            let (trainer, state) =
-                checkpoint::resume(&options.run_dir).map_err(LearnerError::Resume)?;
+            let (trainer, state) = checkpoint::resume(&options.run_dir, options.backend)
+                .map_err(LearnerError::Resume)?;
             tracing::info!(
                 env_steps = state.env_steps,
                 episodes = state.episodes,
@@ -258,7 +261,7 @@ impl<'a> Learner<'a> {
             let metrics = Metrics::resume(&options.run_dir, state.env_steps)?;
             (trainer, metrics)
         } else {
-            let trainer = Trainer::new(config, shapes.clone())?;
+            let trainer = Trainer::new(config, shapes.clone(), options.backend)?;
             (trainer, Metrics::create(&options.run_dir)?)
         };
         let steps = trainer.env_steps();

@@ -124,12 +124,11 @@ pub struct Trainer {
 }
 
 impl Trainer {
-    /// Fresh networks and empty buffers for a run of `config` on a task of `shapes`.
+    /// Fresh networks on `backend` and empty buffers for a run of `config` on a task of `shapes`.
     ///
     /// # Errors
     /// [`LearnerError::Task`] when the config names no known task.
-    pub fn new(config: &Config, shapes: Shapes) -> Result<Self, LearnerError> {
-        let backend = Backend::default();
+    pub fn new(config: &Config, shapes: Shapes, backend: Backend) -> Result<Self, LearnerError> {
         let seed = config.learner.seed;
         let (obs, act, goal, sub) = (
             shapes.obs_dim,
@@ -392,7 +391,7 @@ impl Trainer {
 
 /// A copy of `td3`'s current policy, for HIRO's correction on the other thread.
 fn low_policy_copy(td3: &Td3) -> Result<PolicyNet, AgentError> {
-    PolicyNet::from_bytes(td3.spec().clone(), &td3.actor_bytes()?, Backend::default())
+    PolicyNet::from_bytes(td3.spec().clone(), &td3.actor_bytes()?, td3.backend())
 }
 
 /// The wire form of the visit counts (the actors' `counts_from_wire` is the inverse).
@@ -513,9 +512,10 @@ impl Trainer {
     pub fn restore(
         config: &Config,
         shapes: Shapes,
+        backend: Backend,
         mut file: impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<Result<Self, RestoreError>, LearnerError> {
-        let mut trainer = Self::new(config, shapes)?;
+        let mut trainer = Self::new(config, shapes, backend)?;
         Ok(trainer.load_state(&mut file).map(|()| trainer))
     }
 
@@ -744,8 +744,8 @@ pub(crate) mod tests {
         // What the learner's intake refuses (finite but extreme states) reaches a trainer that
         // is handed it directly: its losses overflow, and the report says which.
         let (config, shapes) = small_run();
-        let mut sane = Trainer::new(&config, shapes.clone()).unwrap();
-        let mut poisoned = Trainer::new(&config, shapes).unwrap();
+        let mut sane = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
+        let mut poisoned = Trainer::new(&config, shapes, Backend::default()).unwrap();
         for id in 0..3 {
             sane.ingest(&episode(id)).unwrap();
             let mut extreme = episode(id);
@@ -763,7 +763,7 @@ pub(crate) mod tests {
     fn the_off_policy_correction_relabels_high_level_batches_when_on() {
         let (mut config, shapes) = small_run();
         config.hierarchy.off_policy_correction = true;
-        let mut trainer = Trainer::new(&config, shapes).unwrap();
+        let mut trainer = Trainer::new(&config, shapes, Backend::default()).unwrap();
         assert_eq!(
             trainer.subgoals.replay.spec().extra_dim,
             1 + H * (4 + 2),
@@ -786,7 +786,7 @@ pub(crate) mod tests {
 
         config.hierarchy.off_policy_correction = false;
         let shapes = trainer.shapes().clone();
-        let plain = Trainer::new(&config, shapes).unwrap();
+        let plain = Trainer::new(&config, shapes, Backend::default()).unwrap();
         assert_eq!(plain.subgoals.replay.spec().extra_dim, 0);
     }
 
@@ -797,13 +797,15 @@ pub(crate) mod tests {
         config.exploration.intrinsic_reward = IntrinsicReward::Recomputed;
         config.hierarchy.off_policy_correction = true;
         config.learner.update_threads = 1;
-        let one = Trainer::new(&config, shapes.clone()).unwrap();
+        let one = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
         // The same start (initial weights come from a device seed other tests share).
         let files: HashMap<&str, Vec<u8>> = one.state_files().unwrap().into_iter().collect();
         config.learner.update_threads = 2;
-        let two = Trainer::restore(&config, shapes, |name| files[name].clone())
-            .unwrap()
-            .unwrap();
+        let two = Trainer::restore(&config, shapes, Backend::default(), |name| {
+            files[name].clone()
+        })
+        .unwrap()
+        .unwrap();
         let mut trainers = [one, two];
         let mut low_updates = 0;
         for id in 0..6 {
@@ -829,7 +831,7 @@ pub(crate) mod tests {
     #[test]
     fn a_restored_trainer_goes_on_exactly_as_the_saved_one() {
         let (config, shapes) = every_part_trains();
-        let mut saved = Trainer::new(&config, shapes.clone()).unwrap();
+        let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
         for id in 0..4 {
             saved.ingest(&episode(id)).unwrap();
             saved.train_round().unwrap();
@@ -837,9 +839,11 @@ pub(crate) mod tests {
         let files: HashMap<&str, Vec<u8>> = saved.state_files().unwrap().into_iter().collect();
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
         assert_eq!(names, state_files::ALL, "one list of state files");
-        let mut restored = Trainer::restore(&config, shapes.clone(), |name| files[name].clone())
-            .unwrap()
-            .unwrap();
+        let mut restored = Trainer::restore(&config, shapes.clone(), Backend::default(), |name| {
+            files[name].clone()
+        })
+        .unwrap()
+        .unwrap();
         let counters = |t: &Trainer| (t.env_steps(), t.episodes(), t.version(), t.replay_sizes());
         assert_eq!(counters(&restored), counters(&saved));
         assert_eq!(counters(&saved).0, 4 * STEPS as u64);
@@ -865,10 +869,12 @@ pub(crate) mod tests {
         let (mut wide, mut wide_shapes) = small_run();
         wide.td3.hidden = 32;
         wide_shapes.obs_dim = 4;
-        let err = Trainer::restore(&wide, wide_shapes, |name| files[name].clone())
-            .unwrap()
-            .err()
-            .expect("refused");
+        let err = Trainer::restore(&wide, wide_shapes, Backend::default(), |name| {
+            files[name].clone()
+        })
+        .unwrap()
+        .err()
+        .expect("refused");
         assert_eq!(err.file, state_files::LOW_TD3, "{err}");
     }
 }

@@ -30,6 +30,14 @@ impl RunAddress {
         Ok((session, keys))
     }
 
+    /// [`open`](Self::open) for the learner: the same layers, with the learner's default
+    /// for blocked publishers ([`LEARNER_BLOCK_BEFORE_CLOSE_MICROS`]) where the file sets none.
+    pub async fn open_learner(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
+        let keys = Keys::new(&self.run_id)?;
+        let session = open(self.config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS)?).await?;
+        Ok((session, keys))
+    }
+
     /// The session's configuration, in three layers, each over the one before:
     /// 1. this crate's defaults ([`peer_config`]: peer mode, no multicast scouting, patient
     ///    blocked publishers);
@@ -37,10 +45,14 @@ impl RunAddress {
     ///    wrong in it), e.g. TLS, access control, a router to connect to, `mode: "client"`;
     /// 3. `listen` and `connect`, where not empty (the flags win over the file).
     pub fn session_config(&self) -> Result<Config, ProtocolError> {
+        self.config_with(BLOCK_BEFORE_CLOSE_MICROS)
+    }
+
+    fn config_with(&self, block_before_close: u64) -> Result<Config, ProtocolError> {
         let Some(path) = &self.zenoh_config else {
-            return peer_config(&self.listen, &self.connect);
+            return config_over_defaults(&self.listen, &self.connect, block_before_close);
         };
-        let mut config = config_file(path)?;
+        let mut config = config_file(path, block_before_close)?;
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
         }
@@ -55,7 +67,7 @@ impl RunAddress {
 /// endpoints: a process listens only where it is told to (Zenoh's own default has every peer
 /// listen on a random TCP port of every interface, which gossip then tells other peers about:
 /// a direct way to an actor around the learner and its access control).
-fn defaults() -> [(&'static str, String); 5] {
+fn defaults(block_before_close: u64) -> [(&'static str, String); 5] {
     [
         ("listen/endpoints", "[]".into()),
         ("connect/endpoints", "[]".into()),
@@ -63,14 +75,14 @@ fn defaults() -> [(&'static str, String); 5] {
         ("scouting/multicast/enabled", "false".into()),
         (
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
-            BLOCK_BEFORE_CLOSE_MICROS.to_string(),
+            block_before_close.to_string(),
         ),
     ]
 }
 
 /// A Zenoh configuration file over [`defaults`]: the file's keys as Zenoh reads them, and
 /// each default the file does not set.
-fn config_file(path: &Path) -> Result<Config, ProtocolError> {
+fn config_file(path: &Path, block_before_close: u64) -> Result<Config, ProtocolError> {
     let bad = |reason: String| ProtocolError::ZenohConfig {
         path: path.to_path_buf(),
         reason,
@@ -78,7 +90,7 @@ fn config_file(path: &Path) -> Result<Config, ProtocolError> {
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let mut config = Config::from_json5(&text).map_err(|e| bad(e.to_string()))?;
     let tree: serde_json::Value = json5::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    for (key, value) in defaults() {
+    for (key, value) in defaults(block_before_close) {
         let in_file = key
             .split('/')
             .try_fold(&tree, |node, part| node.get(part))
@@ -100,8 +112,16 @@ fn set(config: &mut Config, key: &str, value: String) -> Result<(), ProtocolErro
 /// as `tcp/127.0.0.1:7447`), with multicast scouting off, as containers and loopback tests
 /// need, and blocked publishers patient ([`BLOCK_BEFORE_CLOSE_MICROS`]). Either list may be empty: the learner usually listens, actors connect.
 pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, ProtocolError> {
+    config_over_defaults(listen, connect, BLOCK_BEFORE_CLOSE_MICROS)
+}
+
+fn config_over_defaults(
+    listen: &[String],
+    connect: &[String],
+    block_before_close: u64,
+) -> Result<Config, ProtocolError> {
     let mut config = Config::default();
-    for (key, value) in defaults() {
+    for (key, value) in defaults(block_before_close) {
         set(&mut config, key, value)?;
     }
     set(&mut config, "listen/endpoints", json_list(listen))?;
@@ -115,6 +135,16 @@ pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, Prot
 /// time, and closing the link throws away every message queued on it. A peer that is really
 /// gone is found by zenoh's lease (10 s) instead.
 pub const BLOCK_BEFORE_CLOSE_MICROS: u64 = 60_000_000;
+
+/// The same for the learner's session ([`RunAddress::open_learner`]). What the learner
+/// publishes (bundles, credits, evaluation requests, control) goes to actors whose receivers
+/// never block (bundles and credits land in keep-the-newest queues), so a full queue towards an
+/// actor means its link carries nothing: a network cut. A put blocked on that one link blocks
+/// the learner's loop, every other actor's credit and bundles included, until zenoh closes the
+/// link: with 60 s, one actor cut off for 20 s stopped the whole run for a minute
+/// (`tests/compose.rs`). 5 s bounds that stall and still carries a 1 MB bundle over a link of
+/// 1.6 Mbit/s.
+pub const LEARNER_BLOCK_BEFORE_CLOSE_MICROS: u64 = 5_000_000;
 
 /// Checks a `--listen` or `--connect` value: a Zenoh endpoint `tcp/<host>:<port>` or
 /// `tls/<host>:<port>` (the links this build has; TLS needs its certificates from a
@@ -174,6 +204,37 @@ mod tests {
             get("transport/link/tx/queue/congestion_control/block/wait_before_close"),
             BLOCK_BEFORE_CLOSE_MICROS.to_string()
         );
+    }
+
+    #[test]
+    fn the_learner_gives_up_on_a_blocked_link_sooner_unless_its_file_says_otherwise() {
+        const KEY: &str = "transport/link/tx/queue/congestion_control/block/wait_before_close";
+        let plain = RunAddress {
+            run_id: "r".into(),
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: Vec::new(),
+            zenoh_config: None,
+        };
+        let learner = plain
+            .config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS)
+            .unwrap();
+        assert_eq!(
+            learner.get_json(KEY).unwrap(),
+            LEARNER_BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        let (quiet, _) = address("{ mode: \"peer\" }");
+        let learner = quiet
+            .config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS)
+            .unwrap();
+        assert_eq!(
+            learner.get_json(KEY).unwrap(),
+            LEARNER_BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        let (set, _) = address(
+            "{ transport: { link: { tx: { queue: { congestion_control: { block: { wait_before_close: 7 } } } } } } }",
+        );
+        let learner = set.config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS).unwrap();
+        assert_eq!(learner.get_json(KEY).unwrap(), "7", "the file wins");
     }
 
     fn address(file: &str) -> (RunAddress, PathBuf) {

@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use clap::Args;
+use csr_agent::device::Backend;
 use csr_learner::checkpoint;
 use csr_learner::trainer::Trainer;
 use csr_protocol::HighLevelDecision;
@@ -35,7 +36,8 @@ pub fn run(args: CheckpointBenchArgs) -> Result<(), CliError> {
     if episodes == 0 {
         return Err(CliError::Usage(anyhow!("--episodes must be at least 1")));
     }
-    let mut trainer = Trainer::new(&config, shapes.clone()).context("building the learner")?;
+    let mut trainer = Trainer::new(&config, shapes.clone(), Backend::default())
+        .context("building the learner")?;
     let interval = config.hierarchy.subgoal_interval;
     let filling = Instant::now();
     for id in 0..episodes {
@@ -75,7 +77,8 @@ pub fn run(args: CheckpointBenchArgs) -> Result<(), CliError> {
         .collect();
     sizes.sort_by_key(|entry| std::cmp::Reverse(entry.1));
     let reading = Instant::now();
-    let resumed = checkpoint::resume(&dir).context("reading the checkpoint back");
+    let resumed =
+        checkpoint::resume(&dir, Backend::default()).context("reading the checkpoint back");
     let read_seconds = reading.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
     resumed?;

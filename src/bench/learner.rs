@@ -34,6 +34,14 @@ pub struct LearnerBenchArgs {
     /// flushing (about a minute), and print the first and last 500 updates' rates.
     #[arg(long)]
     sustained: bool,
+    /// Benchmark only this backend (repeatable; default: every backend compiled in, e.g.
+    /// `--backend cuda` in a build with `--features cuda`).
+    #[arg(long)]
+    backend: Vec<Backend>,
+    /// TD3 minibatch size (the paper's 128; 1024 to see what a GPU does with more work per
+    /// update). The PyTorch reference runs at the same size.
+    #[arg(long, default_value_t = 128)]
+    batch: usize,
     /// Python interpreter with torch for the reference number.
     #[arg(long, default_value = "python3")]
     python: PathBuf,
@@ -48,14 +56,22 @@ const SUBGOAL_DIM: usize = 2;
 
 /// Runs `csr bench learner`.
 pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
-    if args.updates == 0 || args.acts == 0 || args.representation_updates == 0 {
+    if args.updates == 0 || args.acts == 0 || args.representation_updates == 0 || args.batch == 0 {
         return Err(CliError::Usage(anyhow!(
-            "--updates, --acts and --representation-updates must be at least 1"
+            "--updates, --acts, --representation-updates and --batch must be at least 1"
         )));
     }
-    let shape = Td3BenchShape::default();
+    let shape = Td3BenchShape {
+        batch: args.batch,
+        ..Td3BenchShape::default()
+    };
+    let backends = if args.backend.is_empty() {
+        Backend::ALL
+    } else {
+        &args.backend[..]
+    };
     let mut rows = Vec::new();
-    for &backend in Backend::ALL {
+    for &backend in backends {
         let updates = td3_updates_per_sec(backend, shape, args.updates);
         let act_us = policy_act_micros(backend, shape, args.acts);
         let repr = representation_updates_per_sec(
@@ -168,7 +184,7 @@ fn torch_updates_per_sec(args: &LearnerBenchArgs) -> Result<Option<f64>, CliErro
     }
     let out = Command::new(&args.python)
         .arg(&args.torch_script)
-        .args(["--threads", "1"])
+        .args(["--threads", "1", "--batch", &args.batch.to_string()])
         .output()
         .with_context(|| format!("cannot run {}", args.torch_script.display()))?;
     if !out.status.success() {

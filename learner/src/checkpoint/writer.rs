@@ -87,11 +87,12 @@ mod tests {
     use super::*;
     use crate::checkpoint::{self, STATE_FILE};
     use crate::trainer::Trainer;
+    use csr_agent::device::Backend;
 
     #[test]
     fn a_background_write_leaves_the_checkpoint_and_the_snapshot_of_its_step() {
         let (config, shapes) = crate::trainer::tests::small_run();
-        let trainer = Trainer::new(&config, shapes).unwrap();
+        let trainer = Trainer::new(&config, shapes, Backend::default()).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let mut writer = Writer::new(dir.path(), true);
         assert!(writer.poll().unwrap().is_none(), "nothing started");
@@ -113,7 +114,10 @@ mod tests {
         // A snapshot holds the networks, not the training state: it evaluates, not resumes.
         let shapes = trainer.shapes().clone();
         assert!(checkpoint::load_bundle(folder, shapes, 1.0).is_ok());
-        let text = checkpoint::resume(folder).err().unwrap().to_string();
+        let text = checkpoint::resume(folder, Backend::default())
+            .err()
+            .unwrap()
+            .to_string();
         assert!(text.contains("no training state"), "{text}");
         let snapshot_bytes: u64 = std::fs::read_dir(folder)
             .unwrap()
