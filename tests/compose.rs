@@ -30,15 +30,20 @@ struct Project {
 }
 
 impl Project {
-    fn compose(&self, args: &[&str]) -> Output {
-        Command::new("docker-compose")
+    /// `docker-compose ARGS` on this project, to run with [`run_ok`] or `output()`.
+    fn command(&self, args: &[&str]) -> Command {
+        let mut command = Command::new("docker-compose");
+        command
             .arg("-f")
             .arg(repo().join("deploy/compose.yaml"))
             .args(["-p", &self.name])
             .args(args)
-            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())))
-            .output()
-            .unwrap()
+            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())));
+        command
+    }
+
+    fn compose(&self, args: &[&str]) -> Output {
+        self.command(args).output().unwrap()
     }
 
     fn logs(&self, service: &str) -> String {
@@ -120,11 +125,9 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
             ("CSR_PORT", port),
         ],
     };
-    let up = project.compose(&["up", "-d", "--scale", "actor=2"]);
-    assert!(
-        up.status.success(),
-        "{}",
-        String::from_utf8_lossy(&up.stderr)
+    run_ok(
+        &mut project.command(&["up", "-d", "--scale", "actor=2"]),
+        "docker-compose up",
     );
     wait_for("two actors", Duration::from_secs(180), &project, || {
         actors_alive(&project.logs("learner")).len() >= 2
@@ -213,11 +216,9 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
     // The learner container restarted (SIGTERM, so it checkpoints first): the same command
     // line, with `--resume-existing`, goes on from the checkpoint in the volume, and the
     // actors, which kept their networks, join it again.
-    let restart = project.compose(&["restart", "-t", "60", "learner"]);
-    assert!(
-        restart.status.success(),
-        "{}",
-        String::from_utf8_lossy(&restart.stderr)
+    run_ok(
+        &mut project.command(&["restart", "-t", "60", "learner"]),
+        "docker-compose restart learner",
     );
     wait_for(
         "the restarted learner resumed with actors",
@@ -234,11 +235,9 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
         !log.contains("Duplicate"),
         "a chunk was taken twice or replayed:\n{log}"
     );
-    let stop = project.compose(&["stop", "-t", "60"]);
-    assert!(
-        stop.status.success(),
-        "{}",
-        String::from_utf8_lossy(&stop.stderr)
+    run_ok(
+        &mut project.command(&["stop", "-t", "60"]),
+        "docker-compose stop",
     );
     let log = project.logs("learner");
     let stopped = log

@@ -25,16 +25,21 @@ pub struct RunAddress {
 impl RunAddress {
     /// The run's keys and a session configured by [`session_config`](Self::session_config).
     pub async fn open(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
-        let keys = Keys::new(&self.run_id)?;
-        let session = open(self.session_config()?).await?;
-        Ok((session, keys))
+        self.open_with(BLOCK_BEFORE_CLOSE_MICROS).await
     }
 
     /// [`open`](Self::open) for the learner: the same layers, with the learner's default
     /// for blocked publishers ([`LEARNER_BLOCK_BEFORE_CLOSE_MICROS`]) where the file sets none.
     pub async fn open_learner(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
+        self.open_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS).await
+    }
+
+    async fn open_with(
+        &self,
+        block_before_close: u64,
+    ) -> Result<(zenoh::Session, Keys), ProtocolError> {
         let keys = Keys::new(&self.run_id)?;
-        let session = open(self.config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS)?).await?;
+        let session = open(self.config_with(block_before_close)?).await?;
         Ok((session, keys))
     }
 
