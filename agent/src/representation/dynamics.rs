@@ -169,7 +169,8 @@ impl LatentDynamics {
         let hidden = relu(self.embed_hidden.forward(scalar_tokens(z_c, z_nc, action)));
         let hidden_dim = hidden.dims()[2];
         let latent_hidden = hidden.clone().narrow(0, 0, latent);
-        // e_t = h_t W2_t + b2_t for token t; e_t P + p = h_t (W2_t P) + (b2_t P + p).
+        // e_t = h_t W2_t + b2_t for token t; e_t P + p = h_t (W2_t P) + (b2_t P + p), per head:
+        // matrices [count, heads, hidden, head_dim], offsets [count, heads, 1, head_dim]
         let (embed_weight, embed_bias) = (self.embed_out.weight.val(), self.embed_out.bias.val());
         let fold = |linear: &Linear, count: usize| {
             let weight = linear.weight.val();
@@ -178,7 +179,8 @@ impl LatentDynamics {
                 .narrow(0, 0, count)
                 .reshape([count * hidden_dim, width])
                 .matmul(weight.clone())
-                .reshape([count, hidden_dim, width]);
+                .reshape([count, hidden_dim, heads, head_dim])
+                .permute([0, 2, 1, 3]);
             let mut offset = embed_bias
                 .clone()
                 .narrow(0, 0, count)
@@ -187,30 +189,31 @@ impl LatentDynamics {
             if let Some(bias) = &linear.bias {
                 offset = offset + bias.val().unsqueeze_dim::<2>(0);
             }
-            (matrix, offset.unsqueeze_dim::<3>(1))
+            (matrix, offset.reshape([count, heads, 1, head_dim]))
         };
-        // [count, batch, width] -> [batch, heads, count, head_dim]
-        let split = |x: Tensor<3>, count: usize| {
-            x.reshape([count, batch, heads, head_dim])
-                .permute([1, 2, 0, 3])
-        };
+        // [count, batch, hidden] -> [heads, batch, count, head_dim]; the heads stay an axis of
+        // their own from the projection on and the offset is added after the permutation, so
+        // neither pass needs a copy into another layout
         let project = |linear: &Linear, input: Tensor<3>, count: usize| {
             let (matrix, offset) = fold(linear, count);
-            split(input.matmul(matrix) + offset, count)
+            let to_attention = [1, 2, 0, 3];
+            input
+                .unsqueeze_dim::<4>(1)
+                .matmul(matrix)
+                .permute(to_attention)
+                + offset.permute(to_attention)
         };
         let query = project(&attention.query, latent_hidden.clone(), latent);
         let key = project(&attention.key, hidden.clone(), tokens);
         let value = project(&attention.value, hidden, tokens);
-        // scores [batch, heads, latent, tokens], eq. (3)'s mask, softmax over keys
+        // scores [heads, batch, latent, tokens], eq. (3)'s mask, softmax over keys
         let mut scores = query.matmul(key.swap_dims(2, 3)) / (head_dim as f32).sqrt();
         if let Some(mask) = self.mask(&device) {
             let blocked = mask.narrow(0, 0, latent).float() * MASKED_SCORE;
             scores = scores + blocked.unsqueeze_dim::<3>(0).unsqueeze_dim::<4>(0);
         }
-        let context = softmax(scores, 3)
-            .matmul(value)
-            .permute([2, 0, 1, 3])
-            .reshape([latent, batch, width]);
+        // [heads, batch, latent, head_dim] -> [latent, heads, batch, head_dim]
+        let context = softmax(scores, 3).matmul(value).permute([2, 0, 1, 3]);
         // heads G (mu, log sigma) on a_t = e_t + c_t O + o:
         // a_t G_t + g_t = h_t (W2_t G_t) + c_t (O G_t) + (b2_t + o) G_t + g_t
         let read_weight = Tensor::cat(
@@ -226,7 +229,13 @@ impl LatentDynamics {
             .weight
             .val()
             .unsqueeze_dim::<3>(0)
-            .matmul(read_weight.clone()); // [latent, width, 2]
+            .matmul(read_weight.clone())
+            .reshape([latent, heads, head_dim, 2]);
+        // c_t (O G_t), summed over the heads' slices of c_t: [latent, batch, 2]
+        let context_read = context
+            .matmul(through_output)
+            .sum_dim(1)
+            .reshape([latent, batch, 2]);
         let mut residual_bias = embed_bias.narrow(0, 0, latent);
         if let Some(bias) = &output.bias {
             residual_bias = residual_bias + bias.val().unsqueeze_dim::<2>(0).unsqueeze_dim::<3>(0);
@@ -235,7 +244,7 @@ impl LatentDynamics {
             embed_weight
                 .narrow(0, 0, latent)
                 .matmul(read_weight.clone()),
-        ) + context.matmul(through_output)
+        ) + context_read
             + residual_bias.matmul(read_weight)
             + read_bias; // [latent, batch, 2]
         let head = |i: usize| read.clone().narrow(2, i, 1).squeeze_dim::<2>(2).transpose();

@@ -42,6 +42,7 @@
 
 mod dynamics;
 mod encoder;
+mod stack;
 
 pub use dynamics::{DynamicsPrediction, LatentDynamics, TokenLinear};
 pub use encoder::{CausalEncoder, Decoder, NonCausalEncoder};
@@ -59,6 +60,7 @@ use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch}
 use crate::subgoal_space::{self, SubgoalEncoder};
 use crate::{AgentError, loss, state, weights};
 pub(crate) use encoder::{row_count, tensor};
+use stack::{Block, RowStack};
 
 /// Anchors ranked by their InfoNCE loss to pick the priority set of eq. (9).
 pub const PRIORITY_CANDIDATES: usize = 4096;
@@ -93,21 +95,91 @@ impl Encoders {
     /// - `obs`: `[batch, obs_dim]`
     /// - output: `z_c`: `[batch, causal_dim]`, `z_nc`: `[batch, non_causal_dim]`
     pub fn encode(&self, obs: Tensor<2>) -> Latent {
+        self.latent(self.causal.forward_all(obs.clone()), obs)
+    }
+
+    /// The latent of `obs` whose `phi_c` network output ([`CausalEncoder::forward_all`]) is
+    /// `phi_c_output`: `z_nc` from `phi_nc`, or from the rest of that output without `causal`.
+    fn latent(&self, phi_c_output: Tensor<2>, obs: Tensor<2>) -> Latent {
+        let c = self.causal.causal_dim();
         match &self.non_causal {
             Some(phi_nc) => Latent {
-                z_c: self.causal.forward(obs.clone()),
+                z_c: phi_c_output,
                 z_nc: phi_nc.forward(obs),
             },
             None => {
-                let z = self.causal.forward_all(obs);
-                let [_, width] = z.dims();
-                let c = self.causal.causal_dim();
+                let [_, width] = phi_c_output.dims();
                 Latent {
-                    z_c: z.clone().narrow(1, 0, c),
-                    z_nc: z.narrow(1, c, width - c),
+                    z_c: phi_c_output.clone().narrow(1, 0, c),
+                    z_nc: phi_c_output.narrow(1, c, width - c),
                 }
             }
         }
+    }
+}
+
+impl Latent {
+    /// The latent of the rows of `block`.
+    fn rows(&self, block: &Block) -> Latent {
+        Latent {
+            z_c: stack::rows(&self.z_c, block),
+            z_nc: stack::rows(&self.z_nc, block),
+        }
+    }
+}
+
+/// Where a contrastive batch's anchors, positives and negatives lie in a [`RowStack`].
+struct ContrastiveBlocks {
+    anchors: Block,
+    positives: Block,
+    negatives: Block,
+}
+
+impl ContrastiveBlocks {
+    /// Checks `batch`'s shapes and stacks its rows.
+    fn push(
+        stack: &mut RowStack,
+        batch: &ContrastiveBatch,
+        obs_dim: usize,
+    ) -> Result<Self, AgentError> {
+        let n = row_count(&batch.anchors, obs_dim, "anchor")?;
+        check_rows(
+            &batch.positives,
+            n * batch.num_positives,
+            obs_dim,
+            "positive",
+        )?;
+        check_rows(
+            &batch.negatives,
+            n * batch.num_negatives,
+            obs_dim,
+            "negative",
+        )?;
+        Ok(Self {
+            anchors: stack.push(&batch.anchors),
+            positives: stack.push(&batch.positives),
+            negatives: stack.push(&batch.negatives),
+        })
+    }
+
+    /// Per-anchor `L_nce` (eq. 7-8) from the stacked `z_c`.
+    ///
+    /// # Shapes
+    /// - `z_c`: `[stacked rows, causal_dim]`
+    /// - output: `[anchors]`
+    fn nce_per_anchor(&self, z_c: &Tensor<2>, config: &RepresentationConfig) -> Tensor<1> {
+        let (n, c) = (self.anchors.len(), config.causal_dim);
+        let per_anchor = |block: &Block| {
+            let k = block.len() / n;
+            stack::rows(z_c, block).reshape([n, k, c])
+        };
+        loss::nce_loss_per_anchor(
+            stack::rows(z_c, &self.anchors),
+            per_anchor(&self.positives),
+            per_anchor(&self.negatives),
+            config.nce_temperature,
+            config.nce_offset,
+        )
     }
 }
 
@@ -357,7 +429,7 @@ impl Representation {
 
     /// One Adam step on `L_repr` (eq. 10): the encoders and decoder with `encoder_lr`, the
     /// dynamics with `dynamics_lr`. Terms whose coefficient is 0, or whose data the batch
-    /// lacks, are skipped.
+    /// lacks, are skipped. Every state any term reads goes through `phi_c` in one pass.
     ///
     /// # Errors
     /// [`AgentError::Shape`] when the batch rows do not fit the model.
@@ -366,26 +438,67 @@ impl Representation {
         let (od, ad) = (self.obs_dim, self.action_dim);
         let zero = || Tensor::<1>::zeros([1], &self.device);
 
-        // ---- L_cau (6) = dyn_coef L_dyn (5) + c L_rec (4) ----
+        // ---- the states of every term, stacked for one phi_c pass ----
+        let mut stack = RowStack::new(od);
         let t = &batch.transitions;
-        let mut reconstruction = None;
-        let mut dynamics = None;
-        let mut causal = zero();
-        if cfg.rec_coef > 0.0 || cfg.dyn_coef > 0.0 {
+        let transitions = if cfg.rec_coef > 0.0 || cfg.dyn_coef > 0.0 {
             let n = row_count(&t.observations, od, "observation")?;
             check_rows(&t.next_observations, n, od, "next observation")?;
             check_rows(&t.actions, n, ad, "action")?;
-            let obs = tensor(&t.observations, n, od, &self.device);
-            let next_obs = tensor(&t.next_observations, n, od, &self.device);
-            let latent = self.encoders.encode(obs.clone());
-            let next_latent = self.encoders.encode(next_obs.clone());
+            // s_t and s_{t+1} adjacent, so that phi_nc and d also take them in one pass
+            Some((
+                stack.push(&t.observations),
+                stack.push(&t.next_observations),
+            ))
+        } else {
+            None
+        };
+        let contrastive = match &batch.contrastive {
+            Some(c) if cfg.nce_coef > 0.0 => Some(ContrastiveBlocks::push(&mut stack, c, od)?),
+            _ => None,
+        };
+        let stability_block = if cfg.stb_coef > 0.0 && !batch.stability_states.is_empty() {
+            row_count(&batch.stability_states, od, "stability state")?;
+            Some(stack.push(&batch.stability_states))
+        } else {
+            None
+        };
+        if stack.rows() == 0 {
+            return Ok(ReprLosses {
+                reconstruction: None,
+                dynamics: None,
+                nce: None,
+                stability: None,
+                total: 0.0,
+            });
+        }
+        let states = stack.into_tensor(&self.device);
+        let phi_c_output = self.encoders.causal.forward_all(states.clone());
+        let z_c = phi_c_output.clone().narrow(1, 0, cfg.causal_dim);
+
+        // ---- L_cau (6) = dyn_coef L_dyn (5) + c L_rec (4) ----
+        let mut reconstruction = None;
+        let mut dynamics = None;
+        let mut causal = zero();
+        if let Some((obs_block, next_block)) = transitions {
+            let both = obs_block.start..next_block.end;
+            let latents = self.encoders.latent(
+                stack::rows(&phi_c_output, &both),
+                stack::rows(&states, &both),
+            );
+            let n = obs_block.len();
+            let (now, next) = (0..n, n..2 * n);
+            let (latent, next_latent) = (latents.rows(&now), latents.rows(&next));
             let rec = if cfg.rec_coef > 0.0 {
-                let decoder = &self.encoders.decoder;
+                let decoded = self
+                    .encoders
+                    .decoder
+                    .forward(latents.z_c.clone(), latents.z_nc.clone());
                 let rec = loss::reconstruction_loss(
-                    obs,
-                    decoder.forward(latent.z_c.clone(), latent.z_nc.clone()),
-                    next_obs,
-                    decoder.forward(next_latent.z_c.clone(), next_latent.z_nc.clone()),
+                    stack::rows(&states, &obs_block),
+                    stack::rows(&decoded, &now),
+                    stack::rows(&states, &next_block),
+                    stack::rows(&decoded, &next),
                 );
                 reconstruction = Some(rec.clone());
                 rec
@@ -410,36 +523,18 @@ impl Representation {
         }
 
         // ---- L_nce (7)-(8) ----
-        let nce = match &batch.contrastive {
-            Some(c) if cfg.nce_coef > 0.0 => {
-                Some(self.nce_per_anchor(&self.encoders.causal, c)?.mean())
-            }
-            _ => None,
-        };
+        let nce = contrastive.map(|blocks| blocks.nce_per_anchor(&z_c, &cfg).mean());
 
         // ---- L_stb (9) against phi_{c,old} ----
-        let stability = if cfg.stb_coef > 0.0 && !batch.stability_states.is_empty() {
-            let rows = row_count(&batch.stability_states, od, "stability state")?;
-            let states = tensor(&batch.stability_states, rows, od, &self.device);
-            let old = self.round.old_causal.forward(states.clone().inner());
-            Some(loss::stability_loss(
-                self.encoders.causal.forward(states),
-                old.autodiff(),
-            ))
-        } else {
-            None
-        };
+        let stability = stability_block.map(|block| {
+            let old = self
+                .round
+                .old_causal
+                .forward(stack::rows(&states, &block).inner());
+            loss::stability_loss(stack::rows(&z_c, &block), old.autodiff())
+        });
 
         // ---- L_repr (10), one step per optimiser ----
-        if reconstruction.is_none() && dynamics.is_none() && nce.is_none() && stability.is_none() {
-            return Ok(ReprLosses {
-                reconstruction: None,
-                dynamics: None,
-                nce: None,
-                stability: None,
-                total: 0.0,
-            });
-        }
         let total = loss::representation_loss(
             causal,
             nce.clone().unwrap_or_else(zero),
@@ -548,7 +643,7 @@ impl Representation {
         Ok(())
     }
 
-    /// Per-anchor `L_nce` of a contrastive batch under `phi_c` (eq. 7-8).
+    /// Per-anchor `L_nce` of a contrastive batch under `phi_c` (eq. 7-8), in one pass.
     ///
     /// # Shapes
     /// - output: `[anchors]`
@@ -557,21 +652,10 @@ impl Representation {
         phi_c: &CausalEncoder,
         batch: &ContrastiveBatch,
     ) -> Result<Tensor<1>, AgentError> {
-        let od = self.obs_dim;
-        let n = row_count(&batch.anchors, od, "anchor")?;
-        let (p, q) = (batch.num_positives, batch.num_negatives);
-        check_rows(&batch.positives, n * p, od, "positive")?;
-        check_rows(&batch.negatives, n * q, od, "negative")?;
-        let device = phi_c.device();
-        let c = phi_c.causal_dim();
-        let encode = |rows: &[f32], count: usize| phi_c.forward(tensor(rows, count, od, &device));
-        Ok(loss::nce_loss_per_anchor(
-            encode(&batch.anchors, n),
-            encode(&batch.positives, n * p).reshape([n, p, c]),
-            encode(&batch.negatives, n * q).reshape([n, q, c]),
-            self.config.nce_temperature,
-            self.config.nce_offset,
-        ))
+        let mut stack = RowStack::new(self.obs_dim);
+        let blocks = ContrastiveBlocks::push(&mut stack, batch, self.obs_dim)?;
+        let z_c = phi_c.forward(stack.into_tensor(&phi_c.device()));
+        Ok(blocks.nce_per_anchor(&z_c, &self.config))
     }
 }
 
