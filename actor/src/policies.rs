@@ -3,6 +3,7 @@
 use csr_agent::AgentError;
 use csr_agent::counts::{CountSnapshot as Counts, VisitCounts};
 use csr_agent::device::Backend;
+use csr_agent::networks;
 use csr_agent::representation::CausalEncoder;
 use csr_agent::rnd::Rnd;
 use csr_agent::subgoal_space;
@@ -55,20 +56,32 @@ pub struct Policies {
 impl Policies {
     /// Builds the networks of `bundle` for a run of `config`.
     pub fn from_bundle(config: &Config, bundle: &Bundle) -> Result<Self, AgentError> {
+        if bundle.method != networks::METHOD {
+            return Err(AgentError::Bundle(format!(
+                "of method {:?}, this actor runs {:?}",
+                bundle.method,
+                networks::METHOD
+            )));
+        }
+        let network = |name: &str| {
+            bundle
+                .network(name)
+                .ok_or_else(|| AgentError::Bundle(format!("it carries no network {name:?}")))
+        };
         let backend = Backend::default();
         let (low_spec, high_spec) = policy_specs(config, &bundle.shapes);
         let mut rnd = Rnd::new(&config.exploration, bundle.shapes.subgoal_dim, backend, 0);
-        rnd.load_predictor(&bundle.rnd_predictor)?;
-        rnd.load_target(&bundle.rnd_target)?;
+        rnd.load_predictor(network(networks::RND_PREDICTOR)?)?;
+        rnd.load_target(network(networks::RND_TARGET)?)?;
         let counts = counts_from_wire(&bundle.counts, bundle.shapes.subgoal_dim);
         let mut policies = Self {
             version: bundle.version,
-            low: PolicyNet::from_bytes(low_spec, &bundle.low_actor, backend)?,
-            high: PolicyNet::from_bytes(high_spec, &bundle.high_actor, backend)?,
+            low: PolicyNet::from_bytes(low_spec, network(networks::LOW_ACTOR)?, backend)?,
+            high: PolicyNet::from_bytes(high_spec, network(networks::HIGH_ACTOR)?, backend)?,
             encoder: CausalEncoder::from_bytes(
                 &config.representation,
                 bundle.shapes.obs_dim,
-                &bundle.causal_encoder,
+                network(networks::CAUSAL_ENCODER)?,
                 backend,
             )?,
             subgoal_space: config.representation.subgoal_space,

@@ -4,11 +4,12 @@
 use csr_actor::policies::{Policies, policy_specs};
 use csr_actor::rollout::{EpisodeLabel, Mode, run_episode};
 use csr_agent::device::Backend;
+use csr_agent::networks;
 use csr_agent::representation::{CausalEncoder, Representation};
 use csr_agent::rnd::Rnd;
 use csr_agent::td3::Td3;
 use csr_config::Config;
-use csr_protocol::{Bundle, CountSnapshot, EpisodeChunk, WireMessage};
+use csr_protocol::{Bundle, CountSnapshot, EpisodeChunk, NamedWeights, WireMessage};
 use csr_tasks::{Task, TaskOptions};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -41,11 +42,23 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
     Bundle {
         version,
         learner_instance: 1,
-        low_actor: low.actor_bytes().unwrap(),
-        high_actor: high.actor_bytes().unwrap(),
-        causal_encoder: representation.causal_encoder_bytes().unwrap(),
-        rnd_predictor: rnd.predictor_bytes().unwrap(),
-        rnd_target: rnd.target_bytes().unwrap(),
+        method: networks::METHOD.into(),
+        networks: [
+            (networks::LOW_ACTOR, low.actor_bytes().unwrap()),
+            (networks::HIGH_ACTOR, high.actor_bytes().unwrap()),
+            (
+                networks::CAUSAL_ENCODER,
+                representation.causal_encoder_bytes().unwrap(),
+            ),
+            (networks::RND_PREDICTOR, rnd.predictor_bytes().unwrap()),
+            (networks::RND_TARGET, rnd.target_bytes().unwrap()),
+        ]
+        .into_iter()
+        .map(|(name, bytes)| NamedWeights {
+            name: name.into(),
+            bytes,
+        })
+        .collect(),
         counts: CountSnapshot {
             cell_size: 1.0,
             coords: vec![],
@@ -90,7 +103,7 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
     let encoder = CausalEncoder::from_bytes(
         &config.representation,
         shapes.obs_dim,
-        &bundle.causal_encoder,
+        bundle.network(networks::CAUSAL_ENCODER).unwrap(),
         Backend::default(),
     )
     .unwrap();
@@ -223,12 +236,34 @@ fn a_bundle_whose_networks_give_non_finite_outputs_is_refused() {
         })
         .unwrap();
     }
-    let poisoned = Bundle {
-        low_actor: td3.actor_bytes().unwrap(),
-        ..sane
+    let mut poisoned = sane.clone();
+    poisoned.networks[0] = NamedWeights {
+        name: networks::LOW_ACTOR.into(),
+        bytes: td3.actor_bytes().unwrap(),
     };
     match Policies::from_bundle(&config, &poisoned) {
         Ok(_) => panic!("a bundle with a diverged low-level actor must be refused"),
         Err(err) => assert!(err.to_string().contains("low-level actor"), "{err}"),
     }
+}
+
+#[test]
+fn a_bundle_of_another_method_or_without_a_network_is_refused_naming_it() {
+    let config = config();
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let sane = bundle(&config, &task, 1);
+    assert!(Policies::from_bundle(&config, &sane).is_ok());
+    let other = Bundle {
+        method: "hrac".into(),
+        ..sane.clone()
+    };
+    let err = Policies::from_bundle(&config, &other).err().unwrap();
+    assert!(err.to_string().contains("\"hrac\""), "{err}");
+    let mut lacking = sane;
+    lacking.networks.retain(|n| n.name != networks::RND_TARGET);
+    let err = Policies::from_bundle(&config, &lacking).err().unwrap();
+    assert!(
+        err.to_string().contains("no network \"rnd_target\""),
+        "{err}"
+    );
 }

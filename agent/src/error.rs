@@ -24,6 +24,9 @@ pub enum AgentError {
     /// or does not fit the component it is loaded into.
     #[error("corrupt training state: {0}")]
     CorruptState(String),
+    /// A bundle of another method than this build runs, or one that lacks a network it runs.
+    #[error("bundle: {0}")]
+    Bundle(String),
     /// A batch or an observation whose sizes do not fit the network.
     #[error("shape mismatch: {0}")]
     Shape(String),

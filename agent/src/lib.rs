@@ -10,6 +10,7 @@
 //!   [`td3::Td3::actor_bytes`].
 //! - [`weights`]: any burn module to and from bytes (burnpack behind an architecture header).
 //! - [`state`]: training state (optimisers, targets, RNGs, counters) as bytes, for resuming.
+//! - [`networks`]: the names of the networks a bundle and a checkpoint carry.
 //! - [`device::Backend`]: the one place where the burn backend (flex by default) is chosen.
 //! - [`AgentError`]: the crate's error type.
 //!
@@ -41,6 +42,7 @@ pub mod device;
 pub mod episodes;
 pub mod error;
 pub mod loss;
+pub mod networks;
 pub mod nn;
 pub mod representation;
 pub mod rnd;

@@ -21,11 +21,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use csr_agent::device::Backend;
+use csr_agent::networks;
 use csr_config::Config;
-use csr_protocol::{Bundle, CountSnapshot, Shapes};
+use csr_protocol::{Bundle, CountSnapshot, NamedWeights, Shapes};
 use serde::{Deserialize, Serialize};
 
-use crate::trainer::{Trainer, checkpoint_files as files, state_files};
+use crate::trainer::{Trainer, state_files};
 
 mod writer;
 pub use writer::Writer;
@@ -157,7 +158,7 @@ pub fn checkpoint_dir(run_or_checkpoint: &Path) -> PathBuf {
 #[derive(Debug, Clone)]
 pub struct Contents {
     /// `(file name, bytes)`: the config, the networks, then the training state.
-    files: Vec<(&'static str, Vec<u8>)>,
+    files: Vec<(String, Vec<u8>)>,
     /// How many of `files`, from the first, a network snapshot keeps (the config and the
     /// networks).
     snapshot_files: usize,
@@ -169,10 +170,11 @@ impl Contents {
     /// Serialises `trainer`: its resolved config, every network and the whole training state.
     pub fn of(trainer: &Trainer) -> Result<Self, CheckpointError> {
         let config = trainer.config().to_toml_string().into_bytes();
-        let mut files = vec![(CONFIG_FILE, config)];
+        let mut files = vec![(CONFIG_FILE.to_string(), config)];
         files.extend(trainer.network_files()?);
         let snapshot_files = files.len();
-        files.extend(trainer.state_files()?);
+        let state = trainer.state_files()?.into_iter();
+        files.extend(state.map(|(name, bytes)| (name.to_string(), bytes)));
         let checksums = files
             .iter()
             .map(|(name, bytes)| (name.to_string(), checksum(bytes)))
@@ -275,7 +277,7 @@ pub fn write_snapshot(contents: &Contents, run_dir: &Path) -> Result<PathBuf, Ch
     let state = CheckpointState {
         checksums: files
             .iter()
-            .map(|(name, _)| (name.to_string(), contents.state.checksums[*name].clone()))
+            .map(|(name, _)| (name.to_string(), contents.state.checksums[name].clone()))
             .collect(),
         ..contents.state.clone()
     };
@@ -313,7 +315,7 @@ pub fn snapshots(run_dir: &Path) -> io::Result<Vec<(u64, PathBuf)>> {
 /// there is removed first), each file and the folder fsynced.
 fn write_folder(
     dir: &Path,
-    files: &[(&'static str, Vec<u8>)],
+    files: &[(String, Vec<u8>)],
     state: &CheckpointState,
 ) -> Result<(), CheckpointError> {
     if dir.exists() {
@@ -321,7 +323,7 @@ fn write_folder(
     }
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     let state = toml::to_string(state).expect("the state file serialises");
-    let state = [(STATE_FILE, state.into_bytes())];
+    let state = [(STATE_FILE.to_string(), state.into_bytes())];
     for (name, bytes) in files.iter().chain(&state) {
         let path = dir.join(name);
         write_synced(&path, bytes).map_err(io_error(&path))?;
@@ -405,11 +407,17 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
         // Evaluation runs one bundle; no actor compares it with another.
         learner_instance: 0,
         shapes,
-        low_actor: read(files::LOW_ACTOR)?,
-        high_actor: read(files::HIGH_ACTOR)?,
-        causal_encoder: read(files::CAUSAL_ENCODER)?,
-        rnd_predictor: read(files::RND_PREDICTOR)?,
-        rnd_target: read(files::RND_TARGET)?,
+        method: networks::METHOD.into(),
+        networks: networks::IN_BUNDLE
+            .iter()
+            .map(|&name| {
+                let bytes = read(&networks::file_name(name))?;
+                Ok(NamedWeights {
+                    name: name.into(),
+                    bytes,
+                })
+            })
+            .collect::<Result<_, CheckpointError>>()?,
         counts: CountSnapshot {
             cell_size,
             coords: Vec::new(),
@@ -528,14 +536,15 @@ mod tests {
     fn stored_low_actor(run_dir: &Path) -> Vec<u8> {
         load_config(run_dir).unwrap();
         let shapes = trainer(0).shapes().clone();
-        load_bundle(run_dir, shapes, 1.0).unwrap().low_actor
+        let bundle = load_bundle(run_dir, shapes, 1.0).unwrap();
+        bundle.network(networks::LOW_ACTOR).unwrap().to_vec()
     }
 
     fn low_actor(trainer: &Trainer) -> Vec<u8> {
         let files = trainer.network_files().unwrap();
         let (_, bytes) = files
             .into_iter()
-            .find(|(name, _)| *name == files::LOW_ACTOR)
+            .find(|(name, _)| *name == networks::file_name(networks::LOW_ACTOR))
             .unwrap();
         bytes
     }

@@ -7,12 +7,13 @@ use csr_agent::AgentError;
 use csr_agent::counts::{CountSnapshot, VisitCounts};
 use csr_agent::device::Backend;
 use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
+use csr_agent::networks;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::state::{self, RngState, TrainingRng};
 use csr_agent::td3::{ActionBounds, PolicyNet, Td3};
 use csr_config::{Config, IntrinsicReward};
-use csr_protocol::{Bundle, Shapes};
+use csr_protocol::{Bundle, NamedWeights, Shapes};
 use csr_tasks::TaskName;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -379,13 +380,33 @@ impl Trainer {
             version: self.version,
             learner_instance: self.instance,
             shapes: self.shapes.clone(),
-            low_actor: self.low.td3.actor_bytes()?,
-            high_actor: self.subgoals.td3.actor_bytes()?,
-            causal_encoder: self.subgoals.representation.causal_encoder_bytes()?,
-            rnd_predictor: self.subgoals.rnd.predictor_bytes()?,
-            rnd_target: self.subgoals.rnd.target_bytes()?,
+            method: networks::METHOD.into(),
+            networks: self
+                .bundle_networks()?
+                .into_iter()
+                .map(|(name, bytes)| NamedWeights {
+                    name: name.into(),
+                    bytes,
+                })
+                .collect(),
             counts: counts_to_wire(&self.subgoals.counts.snapshot()),
         })
+    }
+
+    /// The networks actors run, by name, in [`networks::IN_BUNDLE`]'s order: the one list of
+    /// what a bundle carries (a checkpoint stores the same ones).
+    fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        let subgoals = &self.subgoals;
+        Ok(vec![
+            (networks::LOW_ACTOR, self.low.td3.actor_bytes()?),
+            (networks::HIGH_ACTOR, subgoals.td3.actor_bytes()?),
+            (
+                networks::CAUSAL_ENCODER,
+                subgoals.representation.causal_encoder_bytes()?,
+            ),
+            (networks::RND_PREDICTOR, subgoals.rnd.predictor_bytes()?),
+            (networks::RND_TARGET, subgoals.rnd.target_bytes()?),
+        ])
     }
 }
 
@@ -408,35 +429,22 @@ fn counts_to_wire(snapshot: &csr_agent::counts::CountSnapshot) -> csr_protocol::
 }
 
 impl Trainer {
-    /// Every network's weights as `(file name, burnpack bytes)`, for a checkpoint.
-    pub fn network_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+    /// Every network's weights as `(file name, burnpack bytes)`, for a checkpoint: the
+    /// bundle's networks and the learner's own (critics, representation, dynamics).
+    pub fn network_files(&self) -> Result<Vec<(String, Vec<u8>)>, AgentError> {
         let (encoders, dynamics) = self.subgoals.representation.to_bytes()?;
-        Ok(vec![
-            (checkpoint_files::LOW_ACTOR, self.low.td3.actor_bytes()?),
-            (checkpoint_files::LOW_CRITIC, self.low.td3.critic_bytes()?),
-            (
-                checkpoint_files::HIGH_ACTOR,
-                self.subgoals.td3.actor_bytes()?,
-            ),
-            (
-                checkpoint_files::HIGH_CRITIC,
-                self.subgoals.td3.critic_bytes()?,
-            ),
-            (
-                checkpoint_files::CAUSAL_ENCODER,
-                self.subgoals.representation.causal_encoder_bytes()?,
-            ),
-            (checkpoint_files::REPRESENTATION, encoders),
-            (checkpoint_files::DYNAMICS, dynamics),
-            (
-                checkpoint_files::RND_PREDICTOR,
-                self.subgoals.rnd.predictor_bytes()?,
-            ),
-            (
-                checkpoint_files::RND_TARGET,
-                self.subgoals.rnd.target_bytes()?,
-            ),
-        ])
+        let learner_only = [
+            (networks::LOW_CRITIC, self.low.td3.critic_bytes()?),
+            (networks::HIGH_CRITIC, self.subgoals.td3.critic_bytes()?),
+            (networks::REPRESENTATION, encoders),
+            (networks::DYNAMICS, dynamics),
+        ];
+        Ok(self
+            .bundle_networks()?
+            .into_iter()
+            .chain(learner_only)
+            .map(|(name, bytes)| (networks::file_name(name), bytes))
+            .collect())
     }
 }
 
@@ -585,7 +593,7 @@ impl Trainer {
 }
 
 /// File names of the training state in a checkpoint folder (beside the networks of
-/// [`checkpoint_files`]).
+/// [`Trainer::network_files`]).
 pub mod state_files {
     /// The low level's TD3: networks, targets, optimisers, RNG, update count.
     pub const LOW_TD3: &str = "low_td3.state";
@@ -616,32 +624,10 @@ pub mod state_files {
     ];
 }
 
-/// File names of the networks in a checkpoint folder.
-pub mod checkpoint_files {
-    /// `pi_l`.
-    pub const LOW_ACTOR: &str = "low_actor.bpk";
-    /// The low level's twin critic.
-    pub const LOW_CRITIC: &str = "low_critic.bpk";
-    /// `pi_h`.
-    pub const HIGH_ACTOR: &str = "high_actor.bpk";
-    /// The high level's twin critic.
-    pub const HIGH_CRITIC: &str = "high_critic.bpk";
-    /// `phi_c` alone (what actors run).
-    pub const CAUSAL_ENCODER: &str = "causal_encoder.bpk";
-    /// `phi_c`, `phi_nc` and the decoder.
-    pub const REPRESENTATION: &str = "representation.bpk";
-    /// The latent dynamics model.
-    pub const DYNAMICS: &str = "dynamics.bpk";
-    /// `psi_pre`.
-    pub const RND_PREDICTOR: &str = "rnd_predictor.bpk";
-    /// `psi_tar`.
-    pub const RND_TARGET: &str = "rnd_target.bpk";
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use csr_protocol::HighLevelDecision;
+    use csr_protocol::{HighLevelDecision, WireMessage};
     use rand::Rng;
     use rand::rngs::StdRng;
     use std::collections::HashMap;
@@ -825,7 +811,38 @@ pub(crate) mod tests {
         assert_eq!(low_updates, 6 * STEPS as u64);
         assert_eq!(two.rate().updates(), one.rate().updates());
         assert!(one.network_files().unwrap() == two.network_files().unwrap());
-        assert!(one.bundle().unwrap().low_actor == two.bundle().unwrap().low_actor);
+        assert!(one.bundle().unwrap().networks == two.bundle().unwrap().networks);
+    }
+
+    #[test]
+    fn the_bundle_and_the_checkpoint_carry_the_named_networks_once_each() {
+        let (config, shapes) = small_run();
+        let trainer = Trainer::new(&config, shapes, Backend::default()).unwrap();
+        let bundle = trainer.bundle().unwrap();
+        assert_eq!(bundle.method, networks::METHOD);
+        let names: Vec<&str> = bundle.networks.iter().map(|n| n.name.as_str()).collect();
+        assert_eq!(names, networks::IN_BUNDLE, "what load_bundle reads back");
+        bundle.validate(trainer.shapes()).unwrap();
+        let files: Vec<String> = trainer
+            .network_files()
+            .unwrap()
+            .into_iter()
+            .map(|(name, _)| name)
+            .collect();
+        let expected: Vec<String> = networks::IN_BUNDLE
+            .into_iter()
+            .chain([
+                networks::LOW_CRITIC,
+                networks::HIGH_CRITIC,
+                networks::REPRESENTATION,
+                networks::DYNAMICS,
+            ])
+            .map(networks::file_name)
+            .collect();
+        assert_eq!(files, expected);
+        // the names of the checkpoints written before networks had names
+        assert!(files.contains(&"low_actor.bpk".to_string()));
+        assert!(files.contains(&"causal_encoder.bpk".to_string()));
     }
 
     #[test]

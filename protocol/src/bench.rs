@@ -12,7 +12,9 @@ use serde::Serialize;
 use crate::codec::Codec;
 use crate::error::ProtocolError;
 use crate::keys::Keys;
-use crate::message::{Bundle, CountSnapshot, EpisodeChunk, Hello, HighLevelDecision, Shapes};
+use crate::message::{
+    Bundle, CountSnapshot, EpisodeChunk, Hello, HighLevelDecision, NamedWeights, Shapes,
+};
 use crate::session::{free_loopback_endpoint, open, peer_config};
 use crate::transport::Node;
 
@@ -299,11 +301,20 @@ pub fn sample_bundle(shapes: &Shapes) -> Bundle {
         version: 0,
         learner_instance: 1,
         shapes: shapes.clone(),
-        low_actor: mlp(&[obs + sub, 300, 300, shapes.action_dim]),
-        high_actor: mlp(&[obs + shapes.goal_dim, 300, 300, sub]),
-        causal_encoder: mlp(&[obs, 128, 128, sub]),
-        rnd_predictor: mlp(&[sub, 64, 64, 16]),
-        rnd_target: mlp(&[sub, 64, 64, 16]),
+        method: "csr".into(),
+        networks: [
+            ("low_actor", mlp(&[obs + sub, 300, 300, shapes.action_dim])),
+            ("high_actor", mlp(&[obs + shapes.goal_dim, 300, 300, sub])),
+            ("causal_encoder", mlp(&[obs, 128, 128, sub])),
+            ("rnd_predictor", mlp(&[sub, 64, 64, 16])),
+            ("rnd_target", mlp(&[sub, 64, 64, 16])),
+        ]
+        .into_iter()
+        .map(|(name, bytes)| NamedWeights {
+            name: name.into(),
+            bytes,
+        })
+        .collect(),
         counts: CountSnapshot {
             cell_size: 0.5,
             coords: (0..2000).map(|i| i % 40 - 20).collect(),

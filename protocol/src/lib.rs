@@ -58,7 +58,8 @@ pub use error::{ProtocolError, RejectReason, Rejections};
 pub use keys::Keys;
 pub use message::{
     ActorStats, Bundle, Control, CountSnapshot, Credit, EpisodeChunk, EvalRequest, EvalResult,
-    Hello, HighLevelDecision, MessageKind, Shapes, WireMessage,
+    Hello, HighLevelDecision, MAX_BUNDLE_NETWORKS, MAX_NAME_LEN, MessageKind, NamedWeights, Shapes,
+    WireMessage,
 };
 pub use run_info::{RunInfo, fetch_run_info};
 pub use session::{RunAddress, free_loopback_endpoint, open, parse_endpoint, peer_config};
@@ -68,4 +69,4 @@ pub use transport::{
 };
 
 /// Version of the wire protocol; bump it on any change to the header or a message type.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;

@@ -317,23 +317,52 @@ pub struct Bundle {
     pub learner_instance: u64,
     /// The learner's shapes; actors refuse a bundle whose shapes differ from theirs.
     pub shapes: Shapes,
-    /// Low-level actor `pi_l` (burnpack bytes).
-    #[serde(with = "opaque")]
-    pub low_actor: Vec<u8>,
-    /// High-level actor `pi_h` (burnpack bytes).
-    #[serde(with = "opaque")]
-    pub high_actor: Vec<u8>,
-    /// Causal subgoal encoder `phi_c` (burnpack bytes).
-    #[serde(with = "opaque")]
-    pub causal_encoder: Vec<u8>,
-    /// RND predictor `psi_pre` (burnpack bytes).
-    #[serde(with = "opaque")]
-    pub rnd_predictor: Vec<u8>,
-    /// RND target `psi_tar` (burnpack bytes; frozen, but sent so a bundle is self-contained).
-    #[serde(with = "opaque")]
-    pub rnd_target: Vec<u8>,
+    /// The method that trained these networks (`csr`); an actor refuses another method's.
+    pub method: String,
+    /// The networks actors run, each under its own name (for CSR `low_actor`, `high_actor`,
+    /// `causal_encoder`, `rnd_predictor`, `rnd_target`: `csr_agent::networks`).
+    pub networks: Vec<NamedWeights>,
     /// The visit-count grid for count-based subgoal selection.
     pub counts: CountSnapshot,
+}
+
+/// One network's weights in a [`Bundle`], under the name its method gives it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NamedWeights {
+    /// The network's name, unique within the bundle.
+    pub name: String,
+    /// Its weights (burnpack bytes).
+    #[serde(with = "opaque")]
+    pub bytes: Vec<u8>,
+}
+
+/// The longest method or network name a bundle may carry.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// The most networks a bundle may carry.
+pub const MAX_BUNDLE_NETWORKS: usize = 64;
+
+impl Bundle {
+    /// The weights of network `name`, if the bundle carries it.
+    pub fn network(&self, name: &str) -> Option<&[u8]> {
+        self.networks
+            .iter()
+            .find(|n| n.name == name)
+            .map(|n| n.bytes.as_slice())
+    }
+}
+
+/// Refuses an empty name, one longer than [`MAX_NAME_LEN`], or one with characters outside
+/// `[a-z0-9_-]`.
+fn check_name(field: &'static str, name: &str) -> Result<(), ProtocolError> {
+    let allowed = |c: char| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '-';
+    if name.is_empty() || name.len() > MAX_NAME_LEN || !name.chars().all(allowed) {
+        return Err(invalid::<Bundle>(
+            field,
+            format!("{name:?} is not 1-{MAX_NAME_LEN} characters of [a-z0-9_-]"),
+        ));
+    }
+    Ok(())
 }
 
 impl WireMessage for Bundle {
@@ -342,6 +371,25 @@ impl WireMessage for Bundle {
     fn validate(&self, shapes: &Shapes) -> Result<(), ProtocolError> {
         type K = Bundle;
         shapes.check(&self.shapes)?;
+        check_name("method", &self.method)?;
+        if self.networks.len() > MAX_BUNDLE_NETWORKS {
+            return Err(invalid::<K>(
+                "networks",
+                format!(
+                    "{} networks, at most {MAX_BUNDLE_NETWORKS}",
+                    self.networks.len()
+                ),
+            ));
+        }
+        for (i, network) in self.networks.iter().enumerate() {
+            check_name("networks.name", &network.name)?;
+            if self.networks[..i].iter().any(|n| n.name == network.name) {
+                return Err(invalid::<K>(
+                    "networks.name",
+                    format!("{:?} appears more than once", network.name),
+                ));
+            }
+        }
         let counts = &self.counts;
         if !(counts.cell_size.is_finite() && counts.cell_size > 0.0) {
             return Err(invalid::<K>(

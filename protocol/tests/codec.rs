@@ -4,7 +4,8 @@ use csr_protocol::bench::{antmaze_shapes, sample_bundle, sample_chunk};
 use csr_protocol::codec::{HEADER_LEN, MESSAGE_BYTES_CEILING};
 use csr_protocol::{
     ActorStats, Bundle, Codec, Control, Credit, EpisodeChunk, EvalRequest, EvalResult, Hello,
-    MessageKind, PROTOCOL_VERSION, ProtocolError, RejectReason, Rejections, Shapes, WireMessage,
+    MAX_BUNDLE_NETWORKS, MAX_NAME_LEN, MessageKind, NamedWeights, PROTOCOL_VERSION, ProtocolError,
+    RejectReason, Rejections, Shapes, WireMessage,
 };
 
 fn hello(shapes: &Shapes) -> Hello {
@@ -74,11 +75,7 @@ fn every_message_type_round_trips() {
 fn a_bundle_is_the_size_of_the_networks() {
     let codec = Codec::default();
     let bundle = sample_bundle(&antmaze_shapes());
-    let weights = bundle.low_actor.len()
-        + bundle.high_actor.len()
-        + bundle.causal_encoder.len()
-        + bundle.rnd_predictor.len()
-        + bundle.rnd_target.len();
+    let weights: usize = bundle.networks.iter().map(|n| n.bytes.len()).sum();
     let len = codec.encode(&bundle).unwrap().len();
     assert!((600_000..1_000_000).contains(&weights), "{weights}");
     // Weights travel as raw bytes: overhead is the header, lengths, shapes and count grid.
@@ -348,4 +345,52 @@ fn refusals_are_counted_by_reason() {
     assert_eq!(rejections.count(RejectReason::BadMagic), 2);
     assert_eq!(rejections.count(RejectReason::Truncated), 0);
     assert_eq!(rejections.total(), 3);
+}
+
+#[test]
+fn a_bundle_with_bad_or_repeated_names_is_refused_naming_the_field() {
+    let shapes = antmaze_shapes();
+    let bundle = sample_bundle(&shapes);
+    bundle.validate(&shapes).unwrap();
+    assert_eq!(
+        bundle.network("causal_encoder").map(<[u8]>::len),
+        Some(bundle.networks[2].bytes.len())
+    );
+    assert!(bundle.network("critic").is_none());
+    let refused = |edit: &dyn Fn(&mut Bundle)| {
+        let mut b = bundle.clone();
+        edit(&mut b);
+        match b.validate(&shapes).unwrap_err() {
+            ProtocolError::Invalid {
+                kind: MessageKind::Bundle,
+                field,
+                ..
+            } => field,
+            other => panic!("expected an invalid Bundle, got {other}"),
+        }
+    };
+    assert_eq!(refused(&|b| b.method.clear()), "method");
+    assert_eq!(refused(&|b| b.method = "CSR v2".into()), "method");
+    assert_eq!(
+        refused(&|b| b.networks[1].name = "x".repeat(MAX_NAME_LEN + 1)),
+        "networks.name"
+    );
+    assert_eq!(
+        refused(&|b| b.networks[1].name = "low_actor".into()),
+        "networks.name"
+    );
+    assert_eq!(
+        refused(&|b| {
+            let extra = (0..MAX_BUNDLE_NETWORKS).map(|i| NamedWeights {
+                name: format!("n{i}"),
+                bytes: Vec::new(),
+            });
+            b.networks = extra.collect();
+            b.networks.push(NamedWeights {
+                name: "one_more".into(),
+                bytes: Vec::new(),
+            });
+        }),
+        "networks"
+    );
 }

@@ -208,7 +208,9 @@ impl Panel {
         let encoder = CausalEncoder::from_bytes(
             &config.representation,
             shapes.obs_dim,
-            &bundle.causal_encoder,
+            bundle
+                .network(csr_agent::networks::CAUSAL_ENCODER)
+                .expect("load_bundle reads every network of the bundle"),
             csr_agent::device::Backend::default(),
         )?;
         let z = encoder.encode_rows(states)?;

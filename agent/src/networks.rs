@@ -1,0 +1,43 @@
+//! The names of CSR's networks, the one list that the learner's bundle and checkpoint, the
+//! actor's networks and `csr eval` share: a bundle carries each network under its name, and a
+//! checkpoint stores it as `<name>.bpk` ([`file_name`]).
+
+/// The method these networks belong to, as a bundle names it.
+pub const METHOD: &str = "csr";
+
+/// `pi_l`.
+pub const LOW_ACTOR: &str = "low_actor";
+/// `pi_h`.
+pub const HIGH_ACTOR: &str = "high_actor";
+/// `phi_c` alone (what actors run).
+pub const CAUSAL_ENCODER: &str = "causal_encoder";
+/// `psi_pre`.
+pub const RND_PREDICTOR: &str = "rnd_predictor";
+/// `psi_tar` (frozen, but sent so a bundle is self-contained).
+pub const RND_TARGET: &str = "rnd_target";
+
+/// Every network a bundle carries to actors, in the order the learner puts them in.
+pub const IN_BUNDLE: [&str; 5] = [
+    LOW_ACTOR,
+    HIGH_ACTOR,
+    CAUSAL_ENCODER,
+    RND_PREDICTOR,
+    RND_TARGET,
+];
+
+/// The low level's twin critic (learner only).
+pub const LOW_CRITIC: &str = "low_critic";
+/// The high level's twin critic (learner only).
+pub const HIGH_CRITIC: &str = "high_critic";
+/// `phi_c`, `phi_nc` and the decoder (learner only).
+pub const REPRESENTATION: &str = "representation";
+/// The latent dynamics model (learner only).
+pub const DYNAMICS: &str = "dynamics";
+
+/// The networks only the learner holds, which a checkpoint stores beside [`IN_BUNDLE`].
+pub const LEARNER_ONLY: [&str; 4] = [LOW_CRITIC, HIGH_CRITIC, REPRESENTATION, DYNAMICS];
+
+/// The checkpoint file of network `name`.
+pub fn file_name(name: &str) -> String {
+    format!("{name}.bpk")
+}
