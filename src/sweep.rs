@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
+use crate::device_arg::DeviceArg;
 
 /// How often the progress lines are printed.
 const REPORT_INTERVAL: Duration = Duration::from_secs(60);
@@ -47,6 +48,8 @@ pub struct SweepArgs {
     /// Sweep folder; default `sweeps/<task>__<UTC yyyymmdd-hhmmss>`. It must be new or empty.
     #[arg(long)]
     sweep_dir: Option<PathBuf>,
+    #[command(flatten)]
+    device: DeviceArg,
 }
 
 /// `sweep.toml`: what the sweep ran.
@@ -59,6 +62,8 @@ struct SweepRecord {
     steps: u64,
     actors: usize,
     parallel: u64,
+    /// Every seed's learner device (`--device`).
+    device: String,
     start_time: String,
 }
 
@@ -98,6 +103,7 @@ pub fn run(args: SweepArgs) -> Result<(), CliError> {
         steps,
         actors: args.actors,
         parallel,
+        device: args.device.device.name().to_string(),
         start_time: humantime::format_rfc3339_seconds(SystemTime::now()).to_string(),
     };
     let text = toml::to_string(&record).context("serialising sweep.toml")?;
@@ -208,6 +214,7 @@ fn start_seed(
         .args(args.config.to_args())
         .args(["--seed", &seed.to_string(), "--steps", &steps.to_string()])
         .args(["--actors", &args.actors.to_string()])
+        .args(args.device.to_args())
         .arg("--run-dir")
         .arg(&run_dir)
         .stdin(Stdio::null())

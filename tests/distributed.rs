@@ -765,7 +765,7 @@ fn a_sweep_trains_each_seed_into_its_own_run_folder() {
             .output()
             .unwrap()
     };
-    let out = sweep(&["--set", "td3.batch_size=64"]);
+    let out = sweep(&["--set", "td3.batch_size=64", "--device", "flex"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     for seed in [4, 5] {
@@ -788,6 +788,7 @@ fn a_sweep_trains_each_seed_into_its_own_run_folder() {
     }
     let record = std::fs::read_to_string(sweep_dir.join("sweep.toml")).unwrap();
     assert!(record.contains("seeds = [4, 5]"), "{record}");
+    assert!(record.contains("device = \"flex\""), "{record}");
 
     // The sweep folder plots as one group of two seeds.
     let png = dir.join("curves.png");
