@@ -1,5 +1,6 @@
 //! `csr eval`: replays the evaluation protocol (section V-B) on a checkpoint, locally: the
-//! deterministic policies on the task's evaluation goal, no exploration.
+//! deterministic policies on the task's evaluation goal, no exploration (`--high-level-noise`
+//! perturbs the high level's subgoals, as a diagnostic).
 
 use std::path::PathBuf;
 
@@ -31,6 +32,19 @@ pub struct EvalArgs {
     /// action `a_0..` (the ant's torso height is `s_2`).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Gaussian noise on the high level's subgoals, as a fraction of `subgoal_range` (as
+    /// `td3.high_exploration_noise` in training); the low level stays deterministic. 0, the
+    /// default, is the paper's protocol; above 0 it is a diagnostic, not an evaluation.
+    #[arg(long, default_value_t = 0.0, value_parser = noise_fraction)]
+    high_level_noise: f32,
+}
+
+/// A finite fraction of at least 0.
+fn noise_fraction(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("{text:?} is not a finite number of at least 0")),
+    }
 }
 
 /// Runs `csr eval`.
@@ -70,6 +84,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         &config,
         "eval",
         &request,
+        args.high_level_noise,
         &mut rng,
         &mut |chunk| episodes.push(chunk),
     )
@@ -79,8 +94,16 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             .with_context(|| format!("writing the trace {}", path.display()))?;
     }
     let mean_return = result.returns.iter().sum::<f32>() / result.returns.len().max(1) as f32;
+    let noise = if args.high_level_noise > 0.0 {
+        format!(
+            " with high-level noise {} (a diagnostic, not the paper's protocol)",
+            args.high_level_noise
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "{}: policy version {}, {} / {} episodes reached the goal (success rate {:.2}), mean return {:.3}",
+        "{}: policy version {}, {} / {} episodes reached the goal (success rate {:.2}), mean return {:.3}{noise}",
         config.task.name,
         result.policy_version,
         result.successes,

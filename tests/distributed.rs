@@ -483,6 +483,16 @@ fn eval_of_a_missing_checkpoint_is_a_clear_usage_error() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("/nonexistent/run"), "{stderr}");
+    // a negative or non-finite subgoal noise is refused before anything is read
+    for noise in ["--high-level-noise=-0.1", "--high-level-noise=nan"] {
+        let out = Command::new(CSR)
+            .args(["eval", "--checkpoint", "/nonexistent/run", noise])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{noise}: {stderr}");
+        assert!(stderr.contains("--high-level-noise"), "{noise}: {stderr}");
+    }
 }
 
 /// `transport/rejected_messages` and `replay/low_size` as the learner last recorded them.

@@ -224,6 +224,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     &config,
                     id,
                     &request,
+                    0.0, // the paper's protocol: deterministic
                     &mut rng,
                     &mut |_| {},
                 )?;
@@ -331,12 +332,15 @@ fn episode_seed_base(run_seed: u64, actor_id: &str) -> u64 {
 
 /// Runs the evaluation episodes of `request` (deterministic policies, the task's evaluation
 /// goal unless the request names one); each episode is handed whole to `trace`.
+/// `high_level_noise` is [`Mode::Eval`]'s: 0 for the paper's protocol.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     task: &mut Task,
     policies: &mut Policies,
     config: &Config,
     actor_id: &str,
     request: &EvalRequest,
+    high_level_noise: f32,
     rng: &mut StdRng,
     trace: &mut dyn FnMut(EpisodeChunk),
 ) -> Result<EvalResult, ActorError> {
@@ -359,7 +363,7 @@ pub fn evaluate(
             task,
             policies,
             config,
-            Mode::Eval,
+            Mode::Eval { high_level_noise },
             label,
             &goal,
             usize::MAX,

@@ -13,14 +13,21 @@ use rand_distr::{Distribution, Normal};
 use crate::policies::Policies;
 
 /// How an episode is run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mode {
     /// Training: exploration noise at both levels, count-based subgoals with probability p,
     /// RND intrinsic rewards, visit counting; uniformly random actions while the policies are
     /// untrained (bundle version 0, the learner's warm-up).
     Train,
-    /// Evaluation: deterministic policies, no exploration, nothing recorded.
-    Eval,
+    /// Evaluation: deterministic policies, no exploration, nothing recorded; the paper's
+    /// protocol with `high_level_noise` 0. Above 0 the high level's subgoals get Gaussian noise
+    /// of that fraction of `subgoal_range` (as `td3.high_exploration_noise` in training) and
+    /// nothing else changes: a diagnostic of whether the deterministic high level is stuck
+    /// where a noisy one is not (`csr eval --high-level-noise`).
+    Eval {
+        /// Standard deviation of the subgoal noise, as a fraction of `subgoal_range`.
+        high_level_noise: f32,
+    },
 }
 
 /// What an episode came to.
@@ -113,8 +120,11 @@ pub fn run_episode(
     let train = mode == Mode::Train;
     let random = train && policies.version() == 0;
     let low_noise = Normal::new(0.0, config.td3.low_exploration_noise).expect("validated std");
-    let high_noise =
-        Normal::new(0.0, config.td3.high_exploration_noise * range).expect("validated std");
+    let high_noise_fraction = match mode {
+        Mode::Train => config.td3.high_exploration_noise,
+        Mode::Eval { high_level_noise } => high_level_noise,
+    };
+    let high_noise = Normal::new(0.0, high_noise_fraction * range).expect("validated std");
 
     let mut obs = task.reset(label.seed);
     task.set_goal(goal)?;
@@ -163,7 +173,7 @@ pub fn run_episode(
                 offset
             } else {
                 let mut action = policies.high_action(&obs, goal);
-                if train {
+                if high_noise_fraction > 0.0 {
                     action.iter_mut().for_each(|a| *a += high_noise.sample(rng));
                 }
                 action

@@ -177,7 +177,10 @@ fn evaluation_episodes_explore_nothing() {
     let config = config();
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
     let bundle = bundle(&config, &task, 1);
-    let (chunks, _, steps) = run(&config, &bundle, Mode::Eval, 3);
+    let deterministic = Mode::Eval {
+        high_level_noise: 0.0,
+    };
+    let (chunks, _, steps) = run(&config, &bundle, deterministic, 3);
     assert_eq!(steps, 500);
     assert_eq!(
         chunks.len(),
@@ -195,6 +198,26 @@ fn evaluation_episodes_explore_nothing() {
         decisions.iter().all(|d| !d.by_count),
         "no count-based subgoals"
     );
+    let subgoals = |chunks: &[EpisodeChunk]| -> Vec<Vec<f32>> {
+        chunks
+            .iter()
+            .flat_map(|c| c.high_level.iter().map(|d| d.action.clone()))
+            .collect()
+    };
+    // High-level noise moves the subgoals of the same episode (same seed, same start) and
+    // nothing else: still no counts, no RND; and it is reproducible.
+    let noisy = Mode::Eval {
+        high_level_noise: 0.3,
+    };
+    let (a, _, _) = run(&config, &bundle, noisy, 3);
+    let (b, _, _) = run(&config, &bundle, noisy, 3);
+    assert_eq!(subgoals(&a), subgoals(&b), "the same seed, the same noise");
+    assert_ne!(subgoals(&a), subgoals(&chunks), "noise moved the subgoals");
+    assert!(
+        a.iter()
+            .all(|c| c.intrinsic_rewards.iter().all(|&r| r == 0.0))
+    );
+    assert!(a.iter().flat_map(|c| &c.high_level).all(|d| !d.by_count));
 }
 
 #[test]
