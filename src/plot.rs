@@ -217,9 +217,28 @@ fn legend_labels(groups: &[Group]) -> Vec<String> {
                 (Some(config), true) => config.task.name.clone(),
                 (None, true) => "run without a config".to_string(),
             };
-            format!("{name} (n = {})", group.series.len())
+            format!("{name} ({})", run_count(&group.series))
         })
         .collect()
+}
+
+/// `n = N`, and how many runs go on past the shortest when some have more logged values than
+/// others (a curve's point `i` is the mean of the runs with an `i`-th value, so its last
+/// points are then the mean of fewer runs): `n = 5; 2 past 1.00M steps`.
+fn run_count(series: &[Vec<(f64, f64)>]) -> String {
+    let shortest = series.iter().map(Vec::len).min().unwrap_or(0);
+    let longer = series.iter().filter(|s| s.len() > shortest).count();
+    if longer == 0 || shortest == 0 {
+        return format!("n = {}", series.len());
+    }
+    // the curve's step at the last point all runs share, as `Curve::of` averages it
+    let step = series.iter().map(|s| s[shortest - 1].0).sum::<f64>() / series.len() as f64;
+    let at = if step >= 1e6 {
+        format!("{:.2}M", step / 1e6)
+    } else {
+        format!("{:.0}k", step / 1e3)
+    };
+    format!("n = {}; {longer} past {at} steps", series.len())
 }
 
 /// `section.key -> value` for every setting of a config.
@@ -419,5 +438,29 @@ mod tests {
         };
         let labels = legend_labels(&[group(|_| {}, "plain"), group(many, "changed")]);
         assert_eq!(labels, ["plain (n = 1)", "changed (n = 1)"]);
+    }
+
+    #[test]
+    fn the_run_count_says_how_many_runs_go_on_past_the_earliest_end() {
+        // evaluations every 50k: runs to 1M have 20, runs resumed to 1.2M have 24
+        let run = |evaluations: usize, last: f64| -> Vec<(f64, f64)> {
+            let mut s: Vec<(f64, f64)> = (1..evaluations).map(|i| (i as f64 * 5e4, 0.0)).collect();
+            s.push((last, 1.0));
+            s
+        };
+        assert_eq!(run_count(&[run(20, 1e6), run(20, 1_000_188.0)]), "n = 2");
+        assert_eq!(
+            run_count(&[
+                run(20, 1_000_188.0),
+                run(24, 1.2e6),
+                run(20, 1_000_089.0),
+                run(24, 1.2e6)
+            ]),
+            "n = 4; 2 past 1.00M steps"
+        );
+        assert_eq!(
+            run_count(&[run(4, 2e5), run(6, 3e5)]),
+            "n = 2; 1 past 200k steps"
+        );
     }
 }
