@@ -43,7 +43,7 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
         version,
         learner_instance: 1,
         method: networks::METHOD.into(),
-        networks: [
+        networks: NamedWeights::list([
             (networks::LOW_ACTOR, low.actor_bytes().unwrap()),
             (networks::HIGH_ACTOR, high.actor_bytes().unwrap()),
             (
@@ -52,13 +52,7 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
             ),
             (networks::RND_PREDICTOR, rnd.predictor_bytes().unwrap()),
             (networks::RND_TARGET, rnd.target_bytes().unwrap()),
-        ]
-        .into_iter()
-        .map(|(name, bytes)| NamedWeights {
-            name: name.into(),
-            bytes,
-        })
-        .collect(),
+        ]),
         counts: CountSnapshot {
             cell_size: 1.0,
             coords: vec![],

@@ -213,13 +213,10 @@ pub fn policy_act_micros(backend: Backend, shape: Td3BenchShape, n: usize) -> f6
     micros
 }
 
-/// CSR representation updates per second on `backend`: one Adam step on `L_repr` (eq. 10, all
-/// terms on, Table II/III sizes and batch) over a store of 20 random 500-step episodes of `obs`
-/// observation and `act` action numbers; sampling the batch is included, as in the learner.
-/// 3 warm-up steps, then `n` timed ones.
-pub fn representation_updates_per_sec(backend: Backend, obs: usize, act: usize, n: usize) -> f64 {
-    const WINDOW: usize = 20;
-    let mut rng = StdRng::seed_from_u64(2);
+/// A store of 20 episodes of 500 steps whose states and actions, `obs` and `act` numbers
+/// wide, are standard normal draws from `rng`: the representation benchmark's data (also a
+/// fixture for tests).
+pub fn random_store(obs: usize, act: usize, rng: &mut StdRng) -> EpisodeStore {
     let mut store = EpisodeStore::new(obs, act, 20);
     for _ in 0..20 {
         let mut normal = |len: usize| -> Vec<f32> {
@@ -232,6 +229,17 @@ pub fn representation_updates_per_sec(backend: Backend, obs: usize, act: usize, 
             actions: normal(500 * act),
         });
     }
+    store
+}
+
+/// CSR representation updates per second on `backend`: one Adam step on `L_repr` (eq. 10, all
+/// terms on, Table II/III sizes and batch) over a store of 20 random 500-step episodes of `obs`
+/// observation and `act` action numbers; sampling the batch is included, as in the learner.
+/// 3 warm-up steps, then `n` timed ones.
+pub fn representation_updates_per_sec(backend: Backend, obs: usize, act: usize, n: usize) -> f64 {
+    const WINDOW: usize = 20;
+    let mut rng = StdRng::seed_from_u64(2);
+    let store = random_store(obs, act, &mut rng);
     let config = RepresentationConfig::default();
     let mut representation = Representation::new(&config, WINDOW, obs, act, backend, 3);
     representation

@@ -2,12 +2,12 @@
 //! own: burn seeds its initialisation per device, so models built by tests on other threads of
 //! the same process would draw from the same generator.
 
+use csr_agent::bench::random_store;
 use csr_agent::device::Backend;
-use csr_agent::episodes::{Episode, EpisodeStore};
 use csr_agent::representation::Representation;
 use csr_config::RepresentationConfig;
+use rand::SeedableRng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 
 /// The losses of the first five `L_repr` steps of a seeded model on a seeded store of 29-wide
 /// ant-sized states, `causal` on and off, as the code computed them before the passes were
@@ -15,21 +15,9 @@ use rand::{Rng, SeedableRng};
 /// to what an update computes moves them.
 #[test]
 fn seeded_updates_compute_the_pinned_losses() {
-    use rand_distr::StandardNormal;
     let (obs, act) = (29, 8);
     let mut rng = StdRng::seed_from_u64(2);
-    let mut store = EpisodeStore::new(obs, act, 20);
-    for _ in 0..20 {
-        let mut normal = |len: usize| -> Vec<f32> {
-            (0..len)
-                .map(|_| rng.sample::<f32, _>(StandardNormal))
-                .collect()
-        };
-        store.push(Episode {
-            observations: normal(501 * obs),
-            actions: normal(500 * act),
-        });
-    }
+    let store = random_store(obs, act, &mut rng);
     // (reconstruction, dynamics, nce, stability, total) per update
     let pinned: [[[f32; 5]; 5]; 2] = [
         [

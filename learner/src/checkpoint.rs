@@ -408,16 +408,12 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
         learner_instance: 0,
         shapes,
         method: networks::METHOD.into(),
-        networks: networks::IN_BUNDLE
-            .iter()
-            .map(|&name| {
-                let bytes = read(&networks::file_name(name))?;
-                Ok(NamedWeights {
-                    name: name.into(),
-                    bytes,
-                })
-            })
-            .collect::<Result<_, CheckpointError>>()?,
+        networks: NamedWeights::list(
+            networks::IN_BUNDLE
+                .iter()
+                .map(|&name| Ok((name, read(&networks::file_name(name))?)))
+                .collect::<Result<Vec<_>, CheckpointError>>()?,
+        ),
         counts: CountSnapshot {
             cell_size,
             coords: Vec::new(),

@@ -381,14 +381,7 @@ impl Trainer {
             learner_instance: self.instance,
             shapes: self.shapes.clone(),
             method: networks::METHOD.into(),
-            networks: self
-                .bundle_networks()?
-                .into_iter()
-                .map(|(name, bytes)| NamedWeights {
-                    name: name.into(),
-                    bytes,
-                })
-                .collect(),
+            networks: NamedWeights::list(self.bundle_networks()?),
             counts: counts_to_wire(&self.subgoals.counts.snapshot()),
         })
     }

@@ -302,19 +302,13 @@ pub fn sample_bundle(shapes: &Shapes) -> Bundle {
         learner_instance: 1,
         shapes: shapes.clone(),
         method: "csr".into(),
-        networks: [
+        networks: NamedWeights::list([
             ("low_actor", mlp(&[obs + sub, 300, 300, shapes.action_dim])),
             ("high_actor", mlp(&[obs + shapes.goal_dim, 300, 300, sub])),
             ("causal_encoder", mlp(&[obs, 128, 128, sub])),
             ("rnd_predictor", mlp(&[sub, 64, 64, 16])),
             ("rnd_target", mlp(&[sub, 64, 64, 16])),
-        ]
-        .into_iter()
-        .map(|(name, bytes)| NamedWeights {
-            name: name.into(),
-            bytes,
-        })
-        .collect(),
+        ]),
         counts: CountSnapshot {
             cell_size: 0.5,
             coords: (0..2000).map(|i| i % 40 - 20).collect(),

@@ -336,6 +336,19 @@ pub struct NamedWeights {
     pub bytes: Vec<u8>,
 }
 
+impl NamedWeights {
+    /// `(name, bytes)` pairs as a bundle's network list, in their order.
+    pub fn list<'a>(pairs: impl IntoIterator<Item = (&'a str, Vec<u8>)>) -> Vec<Self> {
+        pairs
+            .into_iter()
+            .map(|(name, bytes)| Self {
+                name: name.to_string(),
+                bytes,
+            })
+            .collect()
+    }
+}
+
 /// The longest method or network name a bundle may carry.
 pub const MAX_NAME_LEN: usize = 64;
 
