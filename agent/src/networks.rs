@@ -34,9 +34,6 @@ pub const REPRESENTATION: &str = "representation";
 /// The latent dynamics model (learner only).
 pub const DYNAMICS: &str = "dynamics";
 
-/// The networks only the learner holds, which a checkpoint stores beside [`IN_BUNDLE`].
-pub const LEARNER_ONLY: [&str; 4] = [LOW_CRITIC, HIGH_CRITIC, REPRESENTATION, DYNAMICS];
-
 /// The checkpoint file of network `name`.
 pub fn file_name(name: &str) -> String {
     format!("{name}.bpk")

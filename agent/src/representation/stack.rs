@@ -3,9 +3,7 @@
 
 use std::ops::Range;
 
-use burn::tensor::{Device, Tensor};
-
-use super::tensor;
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Where a block's rows lie in the stacked matrix.
 pub(crate) type Block = Range<usize>;
@@ -37,9 +35,10 @@ impl RowStack {
         self.data.len() / self.width
     }
 
-    /// The stacked matrix, `[rows, width]`.
+    /// The stacked matrix, `[rows, width]`, built from the stack's own buffer (no copy).
     pub(crate) fn into_tensor(self, device: &Device) -> Tensor<2> {
-        tensor(&self.data, self.rows(), self.width, device)
+        let shape = [self.rows(), self.width];
+        Tensor::from_data(TensorData::new(self.data, shape), device)
     }
 }
 
