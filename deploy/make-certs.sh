@@ -7,6 +7,11 @@
 #                      to its own keys (access control below)
 #   actor-<id>.json5   connects to tls/<learner host>:7447 with the actor's certificate
 #   operator.json5     connects with the operator's certificate (may put `control`)
+# With CSR_ROUTER_HOSTS set, for a run whose actors reach it through a router (`csr router`):
+#   router.json5       listens on tls/0.0.0.0:7447 and holds the access control above, with
+#                      the learner (by its certificate) allowed everything the operator is
+#   learner.json5      connects to tls/<first router host>:7447 as a client (no listening)
+#   actor-<id>.json5, operator.json5 connect to the router as clients
 #
 # Usage: deploy/make-certs.sh OUT_DIR [--group NAME] ACTOR_ID...
 #   --group NAME also makes one certificate (common name NAME, files actor-NAME.*) that any
@@ -20,6 +25,9 @@
 #   CSR_CERT_DIR       where the files will be when the processes read them (compose mounts
 #                      them at /run/secrets); default OUT_DIR's absolute path
 #   CSR_RUN_ID         the run id the access rules are written for; default * (any run)
+#   CSR_ROUTER_HOSTS   names and addresses of the router (its certificate's subject
+#                      alternative names), comma-separated; unset: no router, actors connect
+#                      to the learner
 set -euo pipefail
 usage() { echo "usage: deploy/make-certs.sh OUT_DIR [--group NAME] ACTOR_ID..." >&2; exit 2; }
 [[ $# -ge 2 ]] || usage
@@ -41,18 +49,23 @@ done
 mkdir -p "$out"
 out="$(cd "$out" && pwd)"
 hosts="${CSR_LEARNER_HOSTS:-learner,localhost,127.0.0.1}"
+router_hosts="${CSR_ROUTER_HOSTS:-}"
 first_host="${hosts%%,*}"
+[[ -z "$router_hosts" ]] || first_host="${router_hosts%%,*}"
 connect="${CSR_LEARNER_CONNECT:-tls/$first_host:7447}"
 certs="${CSR_CERT_DIR:-$out}"
 run="${CSR_RUN_ID:-*}"
 days=825
 
-san=""
-IFS=',' read -ra names <<< "$hosts"
-for name in "${names[@]}"; do
-  if [[ "$name" =~ ^[0-9.]+$ || "$name" == *:* ]]; then san+="IP:$name,"; else san+="DNS:$name,"; fi
-done
-san="${san%,}"
+# san HOSTS: the subject alternative names of a comma-separated list of names and addresses.
+san() {
+  local names name list=""
+  IFS=',' read -ra names <<< "$1"
+  for name in "${names[@]}"; do
+    if [[ "$name" =~ ^[0-9.]+$ || "$name" == *:* ]]; then list+="IP:$name,"; else list+="DNS:$name,"; fi
+  done
+  echo "${list%,}"
+}
 
 # ECDSA P-256 keys in PKCS#8, as rustls (Zenoh's TLS) reads them.
 key() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$out/$1.key" 2>/dev/null; }
@@ -74,7 +87,8 @@ sign() {
   rm -f "$ext"
 }
 
-sign learner learner "$san"
+sign learner learner "$(san "$hosts")"
+[[ -z "$router_hosts" ]] || sign router router "$(san "$router_hosts")"
 sign operator operator "DNS:operator"
 for id in "$@" $group; do sign "actor-$id" "$id" "DNS:$id"; done
 rm -f "$out/ca.srl"
@@ -98,16 +112,15 @@ tls() {
 JSON
 }
 
-# The learner's access control: nothing is allowed but what a rule allows. Each actor may
-# put on its own episodes, stats and evaluation-result keys, declare its own liveliness
-# token, subscribe to the bundle, the control and evaluation requests and its own credit, and
-# query the run info and the bundle; everything the learner sends to it may go out. The
-# operator may do anything.
-{
-  echo "// Made by deploy/make-certs.sh for actors: $*${group:+ and the group $group}"
-  echo "{"
-  echo "  listen: { endpoints: [\"tls/0.0.0.0:7447\"] },"
-  tls learner
+# The access control of the process actors connect to (the learner, or the router): nothing
+# is allowed but what a rule allows. Each actor may put on its own episodes, stats and
+# evaluation-result keys, declare its own liveliness token, subscribe to the bundle, the
+# control and evaluation requests and its own credit, and query the run info and the bundle;
+# everything sent to it may go out. The operator may do anything, and so may the learner
+# where a router holds these rules (access_control learner).
+access_control() {
+  local trusted="operator" id
+  [[ "${1:-}" != learner ]] || trusted="operator\", \"learner"
   echo "  access_control: {"
   echo "    enabled: true,"
   echo "    default_permission: \"deny\","
@@ -124,38 +137,72 @@ JSON
   echo "      { id: \"actor-watches-learner\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"declare_liveliness_subscriber\", \"liveliness_query\"],"
   echo "        key_exprs: [\"csr/$run/alive/learner\"] },"
-  # own NAME ID: NAME's rule for the keys of actor ID (`*`: of any actor).
-  own() {
-    echo "      { id: \"own-$1\", permission: \"allow\", flows: [\"ingress\"],"
-    echo "        messages: [\"put\", \"declare_subscriber\", \"liveliness_token\"],"
-    echo "        key_exprs: [\"csr/$run/episodes/$2\", \"csr/$run/stats/$2\", \"csr/$run/eval/result/$2\", \"csr/$run/credit/$2\", \"csr/$run/alive/actor/$2\"] },"
-  }
-  for id in "$@"; do own "$id" "$id"; done
+  for id in "${ids[@]}"; do own "$id" "$id"; done
   [[ -z "$group" ]] || own "$group" "*"
   echo "    ],"
   echo "    subjects: ["
-  echo "      { id: \"operator\", cert_common_names: [\"operator\"] },"
-  for id in "$@" $group; do echo "      { id: \"$id\", cert_common_names: [\"$id\"] },"; done
+  echo "      { id: \"operator\", cert_common_names: [\"$trusted\"] },"
+  for id in "${ids[@]}" $group; do echo "      { id: \"$id\", cert_common_names: [\"$id\"] },"; done
   echo "    ],"
   echo "    policies: ["
   echo "      { rules: [\"to-peers\", \"operator\"], subjects: [\"operator\"] },"
-  for id in "$@" $group; do
+  for id in "${ids[@]}" $group; do
     echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-watches-learner\", \"own-$id\"], subjects: [\"$id\"] },"
   done
   echo "    ],"
   echo "  },"
-  echo "}"
-} > "$out/learner.json5"
+}
+# own NAME ID: NAME's rule for the keys of actor ID (`*`: of any actor).
+own() {
+  echo "      { id: \"own-$1\", permission: \"allow\", flows: [\"ingress\"],"
+  echo "        messages: [\"put\", \"declare_subscriber\", \"liveliness_token\"],"
+  echo "        key_exprs: [\"csr/$run/episodes/$2\", \"csr/$run/stats/$2\", \"csr/$run/eval/result/$2\", \"csr/$run/credit/$2\", \"csr/$run/alive/actor/$2\"] },"
+}
+ids=("$@")
+# Where a router is, everything else connects to it as a client.
+mode=""
+upstream=learner
+[[ -z "$router_hosts" ]] || { mode='  mode: "client",'; upstream=router; }
+
+if [[ -z "$router_hosts" ]]; then
+  {
+    echo "// Made by deploy/make-certs.sh for actors: $*${group:+ and the group $group}"
+    echo "{"
+    echo "  listen: { endpoints: [\"tls/0.0.0.0:7447\"] },"
+    tls learner
+    access_control
+    echo "}"
+  } > "$out/learner.json5"
+else
+  {
+    echo "// Made by deploy/make-certs.sh: the router (csr router) actors and the learner connect to,"
+    echo "// with the access control for actors: $*${group:+ and the group $group}"
+    echo "{"
+    echo "  listen: { endpoints: [\"tls/0.0.0.0:7447\"] },"
+    tls router
+    access_control learner
+    echo "}"
+  } > "$out/router.json5"
+  {
+    echo "// Made by deploy/make-certs.sh: the learner connects to the router over mutual TLS."
+    echo "{"
+    echo "$mode"
+    echo "  connect: { endpoints: [\"$connect\"] },"
+    tls learner
+    echo "}"
+  } > "$out/learner.json5"
+fi
 
 for id in "$@" $group operator; do
   name="actor-$id"
   [[ "$id" == operator ]] && name=operator
   {
-    echo "// Made by deploy/make-certs.sh: $name connects to the learner over mutual TLS."
+    echo "// Made by deploy/make-certs.sh: $name connects to the $upstream over mutual TLS."
     echo "{"
+    [[ -z "$mode" ]] || echo "$mode"
     echo "  connect: { endpoints: [\"$connect\"] },"
     tls "$name"
     echo "}"
   } > "$out/$name.json5"
 done
-echo "made a CA, certificates and Zenoh configs for the learner, the operator, $# actors${group:+ and the group $group} in $out"
+echo "made a CA, certificates and Zenoh configs for the learner,${router_hosts:+ the router,} the operator, $# actors${group:+ and the group $group} in $out"

@@ -9,25 +9,16 @@ use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
 use crate::device_arg::DeviceArg;
 use crate::run_folder::{self, RunDirArg, RunRecord};
-use crate::zenoh_arg::{self, ZenohConfigArg};
-
-/// Where the learner listens when neither `--listen` nor a `--zenoh-config` file says.
-const DEFAULT_LISTEN: &str = "tcp/0.0.0.0:7447";
+use crate::zenoh_arg::{self, ServeArgs};
 
 /// Flags of `csr learner`.
 #[derive(Debug, Args)]
 pub struct LearnerArgs {
     #[command(flatten)]
     config: ConfigArg,
-    /// Zenoh endpoint to listen on (actors connect to it); default `tcp/0.0.0.0:7447`, or
-    /// the `--zenoh-config` file's endpoints when one is given.
-    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
-    listen: Vec<String>,
-    /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
-    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
-    connect: Vec<String>,
+    /// Where actors (or a router) reach the learner.
     #[command(flatten)]
-    zenoh: ZenohConfigArg,
+    endpoints: ServeArgs,
     /// Run id: the `csr/<run-id>/...` key space actors join.
     #[arg(long, default_value = "main")]
     run_id: String,
@@ -45,15 +36,11 @@ pub struct LearnerArgs {
 
 /// Runs `csr learner`.
 pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
-    let listen = match (args.listen.is_empty(), &args.zenoh.zenoh_config) {
-        (true, None) => vec![DEFAULT_LISTEN.to_string()],
-        _ => args.listen,
-    };
     let address = zenoh_arg::checked(RunAddress {
         run_id: args.run_id,
-        listen,
-        connect: args.connect,
-        zenoh_config: args.zenoh.zenoh_config,
+        listen: args.endpoints.listen(),
+        connect: args.endpoints.connect,
+        zenoh_config: args.endpoints.zenoh.zenoh_config,
     })?;
     let (config, resumed_at) = match args.run.resume_from() {
         Some(dir) => {

@@ -12,6 +12,7 @@ mod learner;
 mod log_file;
 mod plot;
 mod probe;
+mod router;
 mod run_folder;
 mod shutdown;
 mod sweep;
@@ -47,6 +48,8 @@ enum Command {
     Learner(learner::LearnerArgs),
     /// Run one actor, connected to a learner.
     Actor(actor::ActorArgs),
+    /// Run a Zenoh router: actors on other hosts or networks and the learner connect to it.
+    Router(router::RouterArgs),
     /// Ask a run's learner whether it answers (health checks, endpoints, certificates).
     Probe(probe::ProbeArgs),
     /// Evaluate a checkpoint with the paper's protocol (deterministic policy, fixed goal).
@@ -100,6 +103,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(args),
         Command::Learner(args) => learner::run_learner(args),
         Command::Actor(args) => actor::run_actor(args),
+        Command::Router(args) => router::run(args),
         Command::Probe(args) => probe::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Tasks(args) => tasks::run(args),

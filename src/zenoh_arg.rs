@@ -29,6 +29,33 @@ impl ZenohConfigArg {
     }
 }
 
+/// Where the default listener of a process that others connect to is.
+const DEFAULT_LISTEN: &str = "tcp/0.0.0.0:7447";
+
+/// Where a process that others connect to (the learner, a router) listens and connects.
+#[derive(Debug, Clone, Args)]
+pub struct ServeArgs {
+    /// Zenoh endpoint to listen on; default `tcp/0.0.0.0:7447`, or the `--zenoh-config`
+    /// file's endpoints when one is given.
+    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
+    #[arg(long, value_parser = csr_protocol::parse_endpoint)]
+    pub connect: Vec<String>,
+    #[command(flatten)]
+    pub zenoh: ZenohConfigArg,
+}
+
+impl ServeArgs {
+    /// `--listen`, or `tcp/0.0.0.0:7447` where neither it nor a file says where.
+    pub fn listen(&self) -> Vec<String> {
+        match (self.listen.is_empty(), &self.zenoh.zenoh_config) {
+            (true, None) => vec![DEFAULT_LISTEN.to_string()],
+            _ => self.listen.clone(),
+        }
+    }
+}
+
 /// Where a process that joins a run (an actor, a probe) finds it.
 #[derive(Debug, Clone, Args)]
 pub struct JoinArgs {

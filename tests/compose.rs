@@ -1,10 +1,13 @@
-//! The docker compose deployment (`deploy/compose.yaml`): the image, mutual TLS, a scaled actor
-//! service, a killed actor restarted by compose, an actor cut off the network for 20 s and
-//! taken back, a restarted learner container going on from its checkpoint in the volume,
-//! `stop` leaving a checkpoint that `csr eval` reads from the volume. Skipped, saying so, where no Docker engine or compose answers.
+//! The docker compose deployment (`deploy/compose.yaml`): the image; a learner and a router on
+//! one network and the actors on another, over mutual TLS with the router's access control;
+//! actor containers without a certificate refused, and one with another actor's certificate
+//! getting nothing through; a scaled actor service, a killed actor restarted by compose, an
+//! actor cut off the network for 20 s and taken back, a restarted learner container going on
+//! from its checkpoint in the volume, `stop` leaving a checkpoint that `csr eval` reads from
+//! the volume. Skipped, saying so, where no Docker engine or compose answers.
 
 use std::collections::HashSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
@@ -52,8 +55,40 @@ impl Project {
     }
 }
 
+impl Project {
+    /// `docker run` of the test's image as an actor on the actors' network, with the test's
+    /// certificate folder at `/run/secrets`: `args` after `actor --run-id compose`.
+    fn actor(&self, image: &str, certs: &Path, detach: Option<&str>, args: &[&str]) -> Command {
+        let mut command = Command::new("docker");
+        command.arg("run");
+        match detach {
+            Some(name) => command.args(["-d", "--name", name]),
+            None => command.arg("--rm"),
+        };
+        command
+            .args(["--network", &format!("{}_frontend", self.name)])
+            .args(["-v", &format!("{}:/run/secrets:ro", certs.display())])
+            .args([image, "actor", "--run-id", "compose"])
+            .args(args);
+        command
+    }
+
+    /// A container's field, by `docker inspect -f FORMAT`.
+    fn inspect(&self, container: &str, format: &str) -> String {
+        let out = run_ok(
+            Command::new("docker").args(["inspect", "-f", format, container]),
+            "docker inspect",
+        );
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    }
+}
+
 impl Drop for Project {
     fn drop(&mut self) {
+        let impostor = format!("{}_impostor", self.name);
+        let _ = Command::new("docker")
+            .args(["rm", "-f", &impostor])
+            .output();
         let _ = self.compose(&["down", "-v", "-t", "5"]);
     }
 }
@@ -91,7 +126,8 @@ fn run_ok(command: &mut Command, what: &str) -> Output {
 }
 
 #[test]
-fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_restart() {
+fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
+ {
     if !docker_available() {
         eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
         return;
@@ -105,15 +141,32 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
             .env("CSR_IMAGE", &image),
         "build-image.sh",
     );
+    // The compose actors' group certificate, and a1's own for an actor container that is not
+    // a1.
     let certs = dir.join("certs");
     run_ok(
         Command::new(repo().join("deploy/make-certs.sh"))
             .arg(&certs)
-            .args(["--group", "compose-actor"])
-            .env("CSR_LEARNER_HOSTS", "learner,localhost")
+            .args(["--group", "compose-actor", "a1"])
+            .env("CSR_ROUTER_HOSTS", "router,localhost")
             .env("CSR_CERT_DIR", "/run/secrets"),
         "make-certs.sh",
     );
+    // Files on the host, for a container without a client certificate and for this test's
+    // own session with a1's certificate through the router's published port.
+    std::fs::write(
+        certs.join("no-cert.json5"),
+        r#"{ mode: "client", connect: { endpoints: ["tls/router:7447"] },
+             transport: { link: { tls: { root_ca_certificate: "/run/secrets/ca.pem" } } } }"#,
+    )
+    .unwrap();
+    let a1_on_host = certs.join("a1-on-host.json5");
+    let a1_file = std::fs::read_to_string(certs.join("actor-a1.json5")).unwrap();
+    std::fs::write(
+        &a1_on_host,
+        a1_file.replace("/run/secrets", certs.to_str().unwrap()),
+    )
+    .unwrap();
     let port = csr_protocol::free_loopback_endpoint().unwrap();
     let port = port.rsplit(':').next().unwrap().to_string();
     let project = Project {
@@ -122,16 +175,104 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
             ("CSR_IMAGE", image.clone()),
             ("CSR_CERTS", certs.to_str().unwrap().to_string()),
             ("CSR_CONFIG", "configs/pointmaze-u.toml".into()),
-            ("CSR_PORT", port),
+            ("CSR_PORT", port.clone()),
         ],
     };
     run_ok(
+        &mut project.command(&["up", "-d", "--scale", "actor=0"]),
+        "docker-compose up (learner and router)",
+    );
+    let learner = format!("{}_learner_1", project.name);
+    wait_for(
+        "the learner healthy through the router",
+        Duration::from_secs(120),
+        &project,
+        || project.inspect(&learner, "{{.State.Health.Status}}") == "healthy",
+    );
+    // While no actor has joined: plain TCP to the router's TLS port, and TLS without a client
+    // certificate. Neither joins (each gives up after its join timeout), so nothing of theirs
+    // reaches the replay.
+    let mut refused: Vec<_> = [
+        ["--id", "plain", "--connect", "tcp/router:7447"],
+        [
+            "--id",
+            "anonymous",
+            "--zenoh-config",
+            "/run/secrets/no-cert.json5",
+        ],
+    ]
+    .iter()
+    .map(|args| {
+        let mut all = args.to_vec();
+        all.extend(["--join-timeout", "20"]);
+        project
+            .actor(&image, &certs, None, &all)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    })
+    .collect();
+    for child in &mut refused {
+        assert!(
+            !child.wait().unwrap().success(),
+            "an actor container without a certificate joined"
+        );
+    }
+    let log = project.logs("learner");
+    assert!(
+        actors_alive(&log).is_empty() && !log.contains("actor="),
+        "an actor without a certificate reached the learner:\n{log}"
+    );
+    // a1's certificate under a2's id: it joins the session (it has a certificate) and reads
+    // the bundle, but the router lets nothing it puts under a2's keys through.
+    let impostor = format!("{}_impostor", project.name);
+    run_ok(
+        &mut project.actor(
+            &image,
+            &certs,
+            Some(&impostor),
+            &[
+                "--id",
+                "a2",
+                "--zenoh-config",
+                "/run/secrets/actor-a1.json5",
+            ],
+        ),
+        "docker run (the impostor)",
+    );
+    run_ok(
         &mut project.command(&["up", "-d", "--scale", "actor=2"]),
-        "docker-compose up",
+        "docker-compose up (two actors)",
     );
     wait_for("two actors", Duration::from_secs(180), &project, || {
         actors_alive(&project.logs("learner")).len() >= 2
     });
+    let compose_actors = actors_alive(&project.logs("learner"));
+    wait_for("an evaluation", Duration::from_secs(240), &project, || {
+        project.logs("learner").contains("evaluation step=")
+    });
+    // a1's certificate putting `control` from this host, through the router's published
+    // port (only the learner and the operator may): no actor stops.
+    let config = repo().join("configs/pointmaze-u.toml");
+    common::put_control_stop(
+        "compose",
+        &format!("tls/localhost:{port}"),
+        &a1_on_host,
+        &config,
+    );
+    std::thread::sleep(Duration::from_secs(5));
+    let log = project.logs("learner");
+    assert!(
+        !log.contains("actor left"),
+        "an actor stopped on a1's control message:\n{log}"
+    );
+    for n in [1, 2] {
+        let actor = format!("{}_actor_{n}", project.name);
+        assert_eq!(project.inspect(&actor, "{{.RestartCount}}"), "0", "{actor}");
+    }
+    // The impostor is still trying: it has a certificate, so it is in the session.
+    assert_eq!(project.inspect(&impostor, "{{.State.Running}}"), "true");
     // One actor's process killed (a crash: `docker kill` would count as a manual stop, which
     // restart policies leave alone): compose starts it again (restart: unless-stopped) and it
     // rejoins with the newest weights.
@@ -157,42 +298,27 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
             })
         },
     );
-    // The other actor cut off the network for 20 s. A put towards it blocks the learner's
-    // loop until zenoh gives up on the link: within the cut (5 s for the learner; with the 60 s
-    // of the other processes one cut actor stopped the run for a minute). The learner lets the
-    // actor go and takes it back when it reconnects; nothing it sent before the cut is taken
-    // twice (the intake refuses a chunk that does not come after the last one taken).
+    // The other actor cut off the network for 20 s. The router lets its link go within the
+    // cut (zenoh's 10 s lease, or sooner the router's 5 s wait on a blocked link: with the
+    // 60 s of other processes one cut actor stopped the whole run for a minute), and with it
+    // the actor's liveliness token, so the learner lets the actor go during the cut and takes
+    // it back when it reconnects; nothing it sent before the cut is taken twice (the intake
+    // refuses a chunk that does not come after the last one taken).
     let cut = format!("{}_actor_2", project.name);
-    let network = format!("{}_default", project.name);
-    let inspect = run_ok(
-        Command::new("docker").args(["inspect", "-f", "{{.Config.Hostname}}", &cut]),
-        "docker inspect",
-    );
-    let cut_id = format!(
-        "actor-{}-1",
-        String::from_utf8_lossy(&inspect.stdout).trim()
-    );
+    let network = format!("{}_frontend", project.name);
+    let cut_id = format!("actor-{}-1", project.inspect(&cut, "{{.Config.Hostname}}"));
     let left = format!("actor left actor={cut_id}");
     let left_before = project.logs("learner").matches(&left).count();
-    let actor_log = run_ok(Command::new("docker").args(["logs", &cut]), "docker logs");
-    // `docker logs` replays the container's stderr, where csr logs, on its own stderr.
-    let zid = String::from_utf8_lossy(&actor_log.stderr)
-        .split("Using ZID: ")
-        .nth(1)
-        .and_then(|rest| rest.split_whitespace().next())
-        .map(str::to_string)
-        .expect("the actor logs its zenoh id");
-    let gave_up = format!("network message to {zid}. Closing transport");
     run_ok(
         Command::new("docker").args(["network", "disconnect", &network, &cut]),
         "docker network disconnect",
     );
     let cut_at = Instant::now();
     wait_for(
-        "the learner giving up on the cut link during the cut",
+        "the learner letting the cut actor go during the cut",
         Duration::from_secs(20),
         &project,
-        || project.logs("learner").contains(&gave_up),
+        || project.logs("learner").matches(&left).count() > left_before,
     );
     std::thread::sleep(Duration::from_secs(20).saturating_sub(cut_at.elapsed()));
     run_ok(
@@ -200,17 +326,16 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
         "docker network connect",
     );
     wait_for(
-        "the cut actor let go and back",
+        "the cut actor back",
         Duration::from_secs(120),
         &project,
         || {
             let log = project.logs("learner");
-            log.matches(&left).count() > left_before
-                && log.rsplit_once(&left).is_some_and(|(_, after)| {
-                    ["actor alive", "actor back", "actor restarted"]
-                        .iter()
-                        .any(|line| after.contains(&format!("{line} actor={cut_id}")))
-                })
+            log.rsplit_once(&left).is_some_and(|(_, after)| {
+                ["actor alive", "actor back", "actor restarted"]
+                    .iter()
+                    .any(|line| after.contains(&format!("{line} actor={cut_id}")))
+            })
         },
     );
     // The learner container restarted (SIGTERM, so it checkpoints first): the same command
@@ -235,6 +360,12 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
         !log.contains("Duplicate"),
         "a chunk was taken twice or replayed:\n{log}"
     );
+    // Nothing the impostor put under a2's id arrived: no liveliness token, no stats, no chunk.
+    // (The learner's restart told every actor to stop, the impostor too: a learner that
+    // stops sends `control` to all; compose restarts its own actors.)
+    for never in ["actor=a2", "actor=plain", "actor=anonymous"] {
+        assert!(!log.contains(never), "{never} in the learner's log:\n{log}");
+    }
     run_ok(
         &mut project.command(&["stop", "-t", "60"]),
         "docker-compose stop",
@@ -246,6 +377,17 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
         .unwrap_or_else(|| panic!("the learner did not stop cleanly:\n{log}"));
     let steps: u64 = stopped.split_whitespace().next().unwrap().parse().unwrap();
     assert!(steps >= 500, "only {steps} steps trained:\n{log}");
+    let metrics = copied_metrics(&learner, &dir);
+    for id in &compose_actors {
+        assert!(
+            metrics.contains(&format!("actor/{id}/env_steps")),
+            "no stats of {id}"
+        );
+    }
+    assert!(
+        !metrics.contains("actor/a2/"),
+        "the impostor's stats reached the learner"
+    );
     let eval = run_ok(
         Command::new("docker").args([
             "run",
@@ -266,4 +408,18 @@ fn compose_trains_over_tls_through_an_actor_crash_a_network_cut_and_a_learner_re
     drop(project);
     let _ = Command::new("docker").args(["rmi", &image]).output();
     let _ = std::fs::remove_dir_all(Path::new(&dir));
+}
+
+/// The learner's `metrics.csv`, copied out of its (stopped) container into `dir`.
+fn copied_metrics(learner: &str, dir: &Path) -> String {
+    let to: PathBuf = dir.join("metrics.csv");
+    run_ok(
+        Command::new("docker").args([
+            "cp",
+            &format!("{learner}:/runs/compose/metrics.csv"),
+            to.to_str().unwrap(),
+        ]),
+        "docker cp metrics.csv",
+    );
+    std::fs::read_to_string(to).unwrap()
 }

@@ -1117,8 +1117,6 @@ fn make_certs(dir: &Path, actors: &[&str]) {
 
 #[test]
 fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_keys() {
-    use csr_protocol::{Codec, Control, Keys, Node, RunAddress};
-
     let setup = LearnerSetup::new("tls");
     let LearnerSetup {
         dir, run_dir, log, ..
@@ -1182,24 +1180,7 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
         assert!(!status.success(), "{id} joined without a certificate");
     }
     // a1's certificate putting `control` (only the learner may): nothing reaches a1.
-    let runtime = tokio::runtime::Runtime::new().unwrap();
-    runtime.block_on(async {
-        let address = RunAddress {
-            run_id: setup.run_id.clone(),
-            listen: Vec::new(),
-            connect: vec![endpoint.clone()],
-            zenoh_config: Some(a1_config.clone()),
-        };
-        let (session, keys): (_, Keys) = address.open().await.unwrap();
-        let config = csr_config::Config::load(&setup.config).unwrap();
-        let shapes = csr_learner::run_shapes(&config).unwrap();
-        let node = Node::new(session, keys.clone(), Codec::default(), shapes);
-        let control = node.publisher::<Control>(keys.control()).await.unwrap();
-        for _ in 0..5 {
-            control.put(&Control::Stop).await.unwrap();
-            tokio::time::sleep(Duration::from_millis(200)).await;
-        }
-    });
+    common::put_control_stop(&setup.run_id, &endpoint, &a1_config, &setup.config);
     let before = steps_of("a1");
     wait_for("a1 to train on", Duration::from_secs(120), || {
         steps_of("a1") >= before + 1000.0

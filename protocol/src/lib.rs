@@ -62,7 +62,9 @@ pub use message::{
     WireMessage,
 };
 pub use run_info::{RunInfo, fetch_run_info};
-pub use session::{RunAddress, free_loopback_endpoint, open, parse_endpoint, peer_config};
+pub use session::{
+    RunAddress, free_loopback_endpoint, open, parse_endpoint, peer_config, router_config,
+};
 pub use transport::{
     AliveWatcher, BundleReceiver, BundleServer, LearnerWatcher, Node, Presence, Publisher,
     Subscriber,

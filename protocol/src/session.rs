@@ -54,29 +54,77 @@ impl RunAddress {
     }
 
     fn config_with(&self, block_before_close: u64) -> Result<Config, ProtocolError> {
-        let Some(path) = &self.zenoh_config else {
-            return config_over_defaults(&self.listen, &self.connect, block_before_close);
-        };
-        let mut config = config_file(path, block_before_close)?;
-        if !self.listen.is_empty() {
-            set(&mut config, "listen/endpoints", json_list(&self.listen))?;
-        }
-        if !self.connect.is_empty() {
-            set(&mut config, "connect/endpoints", json_list(&self.connect))?;
-        }
-        Ok(config)
+        layered_config(
+            &self.listen,
+            &self.connect,
+            self.zenoh_config.as_deref(),
+            (PEER_MODE, block_before_close),
+        )
     }
 }
 
-/// The keys [`peer_config`] sets, with their values (json5), before any file or flag. No
+/// [`RunAddress::session_config`]'s three layers, for any run or none.
+/// `base` is the mode and the blocked-link patience of [`defaults`].
+fn layered_config(
+    listen: &[String],
+    connect: &[String],
+    zenoh_config: Option<&Path>,
+    base: (&str, u64),
+) -> Result<Config, ProtocolError> {
+    let Some(path) = zenoh_config else {
+        return config_over_defaults(listen, connect, base);
+    };
+    let mut config = config_file(path, base)?;
+    if !listen.is_empty() {
+        set(&mut config, "listen/endpoints", json_list(listen))?;
+    }
+    if !connect.is_empty() {
+        set(&mut config, "connect/endpoints", json_list(connect))?;
+    }
+    Ok(config)
+}
+
+/// The configuration of a Zenoh router (`csr router`, between actors on other hosts and the
+/// learner): [`RunAddress::session_config`]'s layers in mode `"router"`, with the learner's
+/// patience for blocked links ([`LEARNER_BLOCK_BEFORE_CLOSE_MICROS`]), since a router forwards
+/// the learner's bundles and credits and a link it blocks on would stall them for everyone.
+/// A file that sets another mode is refused: it is a peer's or a client's file.
+pub fn router_config(
+    listen: &[String],
+    connect: &[String],
+    zenoh_config: Option<&Path>,
+) -> Result<Config, ProtocolError> {
+    let config = layered_config(
+        listen,
+        connect,
+        zenoh_config,
+        (ROUTER_MODE, LEARNER_BLOCK_BEFORE_CLOSE_MICROS),
+    )?;
+    let mode = config.get_json("mode").unwrap_or_default();
+    if let (Some(path), false) = (zenoh_config, mode == ROUTER_MODE) {
+        return Err(ProtocolError::ZenohConfig {
+            path: path.to_path_buf(),
+            reason: format!("sets mode {mode}; a router's file sets \"router\" or no mode"),
+        });
+    }
+    Ok(config)
+}
+
+/// The mode of every csr process but a router (json5).
+const PEER_MODE: &str = "\"peer\"";
+/// The mode of `csr router` (json5).
+const ROUTER_MODE: &str = "\"router\"";
+
+/// The keys [`peer_config`] sets, with their values (json5), before any file or flag: `mode`
+/// and the blocked-link patience as given. No
 /// endpoints: a process listens only where it is told to (Zenoh's own default has every peer
 /// listen on a random TCP port of every interface, which gossip then tells other peers about:
 /// a direct way to an actor around the learner and its access control).
-fn defaults(block_before_close: u64) -> [(&'static str, String); 5] {
+fn defaults((mode, block_before_close): (&str, u64)) -> [(&'static str, String); 5] {
     [
         ("listen/endpoints", "[]".into()),
         ("connect/endpoints", "[]".into()),
-        ("mode", "\"peer\"".into()),
+        ("mode", mode.into()),
         ("scouting/multicast/enabled", "false".into()),
         (
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
@@ -87,7 +135,7 @@ fn defaults(block_before_close: u64) -> [(&'static str, String); 5] {
 
 /// A Zenoh configuration file over [`defaults`]: the file's keys as Zenoh reads them, and
 /// each default the file does not set.
-fn config_file(path: &Path, block_before_close: u64) -> Result<Config, ProtocolError> {
+fn config_file(path: &Path, base: (&str, u64)) -> Result<Config, ProtocolError> {
     let bad = |reason: String| ProtocolError::ZenohConfig {
         path: path.to_path_buf(),
         reason,
@@ -95,7 +143,7 @@ fn config_file(path: &Path, block_before_close: u64) -> Result<Config, ProtocolE
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let mut config = Config::from_json5(&text).map_err(|e| bad(e.to_string()))?;
     let tree: serde_json::Value = json5::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    for (key, value) in defaults(block_before_close) {
+    for (key, value) in defaults(base) {
         let in_file = key
             .split('/')
             .try_fold(&tree, |node, part| node.get(part))
@@ -117,16 +165,16 @@ fn set(config: &mut Config, key: &str, value: String) -> Result<(), ProtocolErro
 /// as `tcp/127.0.0.1:7447`), with multicast scouting off, as containers and loopback tests
 /// need, and blocked publishers patient ([`BLOCK_BEFORE_CLOSE_MICROS`]). Either list may be empty: the learner usually listens, actors connect.
 pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, ProtocolError> {
-    config_over_defaults(listen, connect, BLOCK_BEFORE_CLOSE_MICROS)
+    config_over_defaults(listen, connect, (PEER_MODE, BLOCK_BEFORE_CLOSE_MICROS))
 }
 
 fn config_over_defaults(
     listen: &[String],
     connect: &[String],
-    block_before_close: u64,
+    base: (&str, u64),
 ) -> Result<Config, ProtocolError> {
     let mut config = Config::default();
-    for (key, value) in defaults(block_before_close) {
+    for (key, value) in defaults(base) {
         set(&mut config, key, value)?;
     }
     set(&mut config, "listen/endpoints", json_list(listen))?;
@@ -315,6 +363,88 @@ mod tests {
         };
         let err = missing.session_config().unwrap_err().to_string();
         assert!(err.contains("/no/such/zenoh.json5"), "{err}");
+    }
+
+    #[test]
+    fn a_router_is_in_router_mode_and_refuses_a_file_of_another_mode() {
+        let get = |config: &Config, key: &str| config.get_json(key).unwrap();
+        let flags = router_config(&["tcp/0.0.0.0:7447".into()], &[], None).unwrap();
+        assert_eq!(get(&flags, "mode"), ROUTER_MODE);
+        assert_eq!(get(&flags, "listen/endpoints"), r#"["tcp/0.0.0.0:7447"]"#);
+        assert_eq!(
+            get(
+                &flags,
+                "transport/link/tx/queue/congestion_control/block/wait_before_close"
+            ),
+            LEARNER_BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        for file in ["{}", r#"{ mode: "router" }"#] {
+            let (_, path) = address(file);
+            let config = router_config(&[], &[], Some(&path)).unwrap();
+            assert_eq!(get(&config, "mode"), ROUTER_MODE, "{file}");
+        }
+        for (file, mode) in [
+            (r#"{ mode: "peer" }"#, "peer"),
+            (r#"{ mode: "client" }"#, "client"),
+        ] {
+            let (_, path) = address(file);
+            let err = router_config(&[], &[], Some(&path))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(&path.display().to_string()), "{err}");
+            assert!(err.contains(&format!("sets mode \"{mode}\"")), "{err}");
+        }
+    }
+
+    #[test]
+    fn the_example_files_in_deploy_zenoh_are_valid_and_set_what_they_say() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh");
+        let file = |name: &str| dir.join(name);
+        let get = |config: &Config, key: &str| config.get_json(key).unwrap();
+        let router = router_config(&[], &[], Some(&file("router.json5"))).unwrap();
+        assert_eq!(get(&router, "listen/endpoints"), r#"["tcp/0.0.0.0:7447"]"#);
+        for name in ["learner-via-router.json5", "actor-via-router.json5"] {
+            let config = RunAddress {
+                run_id: "r".into(),
+                listen: Vec::new(),
+                connect: Vec::new(),
+                zenoh_config: Some(file(name)),
+            }
+            .session_config()
+            .unwrap();
+            assert_eq!(get(&config, "mode"), "\"client\"", "{name}");
+            assert_eq!(
+                get(&config, "connect/endpoints"),
+                r#"["tcp/router-host:7447"]"#
+            );
+            assert_eq!(get(&config, "listen/endpoints"), "[]", "{name}");
+        }
+        let slow = RunAddress {
+            run_id: "r".into(),
+            listen: Vec::new(),
+            connect: vec!["tcp/learner:7447".into()],
+            zenoh_config: Some(file("slow-link.json5")),
+        }
+        .session_config()
+        .unwrap();
+        assert_eq!(get(&slow, "transport/link/tx/lease"), "30000");
+        assert_eq!(
+            get(
+                &slow,
+                "transport/link/tx/queue/congestion_control/block/wait_before_close"
+            ),
+            "120000000"
+        );
+        assert_eq!(get(&slow, "mode"), PEER_MODE);
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(
+            names.len(),
+            4,
+            "a new example needs a check here: {names:?}"
+        );
     }
 
     #[test]
