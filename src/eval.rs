@@ -61,12 +61,8 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
     let config = csr_learner::checkpoint::load_config(&args.checkpoint)
         .map_err(|e| CliError::Usage(e.into()))?;
     let shapes = csr_learner::run_shapes(&config).map_err(|e| CliError::Usage(e.into()))?;
-    let bundle = csr_learner::checkpoint::load_bundle(
-        &args.checkpoint,
-        shapes,
-        config.exploration.count_cell_size,
-    )
-    .map_err(|e| CliError::Usage(e.into()))?;
+    let bundle = csr_learner::checkpoint::load_bundle(&args.checkpoint, &config, shapes)
+        .map_err(|e| CliError::Usage(e.into()))?;
     let mut policies =
         Policies::from_bundle(&config, &bundle).context("loading the checkpoint's networks")?;
     let mut task = csr_tasks::from_config(&config.task).context("building the task")?;

@@ -1209,3 +1209,51 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
         );
     }
 }
+
+#[test]
+fn lesson_trains_pointmaze_u_through_csr_train_and_its_checkpoint_evaluates() {
+    let dir = scratch("lesson");
+    let run_dir = dir.join("run");
+    let config = repo().join("configs/baselines/pointmaze-u-lesson.toml");
+    let mut command = Command::new(CSR);
+    command
+        .args(["train", "--config", config.to_str().unwrap()])
+        .args(["--actors", "1", "--steps", "3000"])
+        .args(["--run-dir", run_dir.to_str().unwrap()]);
+    for set in [
+        "td3.hidden=64",
+        "td3.warmup_steps=500",
+        "td3.low_updates_per_step=0.1",
+        "td3.high_updates_per_step=0.01",
+        "representation.update_every_episodes=2",
+        "representation.updates_per_round=5",
+        "learner.eval_every_steps=1500",
+        "learner.eval_episodes=2",
+    ] {
+        command.args(["--set", set]);
+    }
+    let out = command.output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let rows = metrics(&run_dir);
+    let slowness = values(&rows, "losses/slowness_loss");
+    assert!(
+        !slowness.is_empty() && slowness.iter().all(|v| v.is_finite()),
+        "LESSON's term trained: {slowness:?}"
+    );
+    for csr_term in ["losses/nce_loss", "losses/rec_loss", "losses/dyn_loss"] {
+        assert!(values(&rows, csr_term).is_empty(), "{csr_term} trained");
+    }
+    assert!(!values(&rows, "eval/success_rate").is_empty());
+    let eval = Command::new(CSR)
+        .args(["eval", "--checkpoint", run_dir.to_str().unwrap()])
+        .args(["--episodes", "1"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&eval.stdout);
+    assert!(
+        eval.status.success() && text.contains("pointmaze-u: policy version"),
+        "{text}{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+}

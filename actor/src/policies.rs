@@ -56,11 +56,11 @@ pub struct Policies {
 impl Policies {
     /// Builds the networks of `bundle` for a run of `config`.
     pub fn from_bundle(config: &Config, bundle: &Bundle) -> Result<Self, AgentError> {
-        if bundle.method != networks::METHOD {
+        let method = config.method.name();
+        if bundle.method != method {
             return Err(AgentError::Bundle(format!(
-                "of method {:?}, this actor runs {:?}",
-                bundle.method,
-                networks::METHOD
+                "of method {:?}, this run's config says {method:?}",
+                bundle.method
             )));
         }
         let network = |name: &str| {

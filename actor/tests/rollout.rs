@@ -42,7 +42,7 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
     Bundle {
         version,
         learner_instance: 1,
-        method: networks::METHOD.into(),
+        method: config.method.name().into(),
         networks: NamedWeights::list([
             (networks::LOW_ACTOR, low.actor_bytes().unwrap()),
             (networks::HIGH_ACTOR, high.actor_bytes().unwrap()),

@@ -54,6 +54,18 @@ pub struct TransitionBatch {
     pub next_observations: Vec<f32>,
 }
 
+/// States `s_t`, `s_{t+1}` and `s_{t+H}` of one episode per row, for LESSON's slowness
+/// objective ([`crate::loss::slowness_loss`]), row-major `[n, obs_dim]` each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlownessBatch {
+    /// `s_t`.
+    pub states: Vec<f32>,
+    /// `s_{t+1}`.
+    pub next_states: Vec<f32>,
+    /// `s_{t+H}`, or the episode's last state where it ends sooner.
+    pub far_states: Vec<f32>,
+}
+
 /// Anchors with their positive and negative sets for eq. (7), row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContrastiveBatch {
@@ -354,6 +366,48 @@ impl EpisodeStore {
                         .expect("a sampled state is held by the store"),
                 );
             }
+        }
+        Some(batch)
+    }
+
+    /// `n` triples `(s_t, s_{t+1}, s_{t+offset})` ([`SlownessBatch`]), `t` uniform over every
+    /// stored transition as [`sample_transitions`](Self::sample_transitions) draws it. A start
+    /// within `offset` steps of its episode's end is drawn again, up to 16 times (then its
+    /// far state is the episode's last), so short episodes cannot stall the sampler. `None`
+    /// when the store is empty.
+    pub fn sample_slowness(
+        &self,
+        n: usize,
+        offset: usize,
+        rng: &mut impl Rng,
+    ) -> Option<SlownessBatch> {
+        if self.episodes.is_empty() {
+            return None;
+        }
+        let o = self.obs_dim;
+        let mut batch = SlownessBatch {
+            states: Vec::with_capacity(n * o),
+            next_states: Vec::with_capacity(n * o),
+            far_states: Vec::with_capacity(n * o),
+        };
+        fn row(episode: &Episode, k: usize, o: usize) -> &[f32] {
+            &episode.observations[k * o..(k + 1) * o]
+        }
+        for _ in 0..n {
+            let mut start = self.sample_transition_start(rng);
+            for _ in 0..16 {
+                let episode = &self.episodes[(start.episode - self.first_id) as usize];
+                if start.step + offset <= self.steps(episode) {
+                    break;
+                }
+                start = self.sample_transition_start(rng);
+            }
+            let episode = &self.episodes[(start.episode - self.first_id) as usize];
+            let j = start.step;
+            batch.states.extend_from_slice(row(episode, j, o));
+            batch.next_states.extend_from_slice(row(episode, j + 1, o));
+            let far = (j + offset).min(self.steps(episode));
+            batch.far_states.extend_from_slice(row(episode, far, o));
         }
         Some(batch)
     }

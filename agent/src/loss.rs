@@ -1,4 +1,5 @@
-//! Every loss of CSR, one function per equation of the paper (sections IV-A to IV-C).
+//! Every loss of CSR, one function per equation of the paper (sections IV-A to IV-C), and the
+//! slowness objective of the LESSON baseline (last).
 //!
 //! The learner and [`crate::representation::Representation`] call these and never re-derive
 //! them. Conventions shared by all functions:
@@ -256,4 +257,19 @@ pub fn intrinsic_reward(predicted: Tensor<2>, target: Tensor<2>, r_max: f32) -> 
 pub fn rnd_loss(predicted: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
     // (12)
     rnd_error(predicted, target).mean()
+}
+
+/// LESSON's slowness objective (Li et al., ICLR 2021; `method = "lesson"`, not CSR's), with
+/// its code's per-dimension means and unit margin `m`:
+/// `E[ mean_d (phi(s_t) - phi(s_{t+1}))^2 + max(0, m - mean_d (phi(s_t) - phi(s_{t+H}))^2) ]`.
+/// Consecutive states pull together, states `H` steps apart push apart until the margin.
+///
+/// # Shapes
+/// - `z`, `z_next`, `z_far`: `[batch, causal_dim]`
+/// - output: `[1]`
+pub fn slowness_loss(z: Tensor<2>, z_next: Tensor<2>, z_far: Tensor<2>, margin: f32) -> Tensor<1> {
+    let dim = z.dims()[1] as f32;
+    let slow = row_squared_norm(z.clone() - z_next).div_scalar(dim);
+    let far = row_squared_norm(z - z_far).div_scalar(dim);
+    (slow + far.neg().add_scalar(margin).clamp_min(0.0)).mean()
 }

@@ -2,9 +2,6 @@
 //! actor's networks and `csr eval` share: a bundle carries each network under its name, and a
 //! checkpoint stores it as `<name>.bpk` ([`file_name`]).
 
-/// The method these networks belong to, as a bundle names it.
-pub const METHOD: &str = "csr";
-
 /// `pi_l`.
 pub const LOW_ACTOR: &str = "low_actor";
 /// `pi_h`.

@@ -52,6 +52,21 @@ fn store(episodes: usize, steps: usize, seed: u64) -> EpisodeStore {
     store
 }
 
+/// The state of `store` that `row` is, by exact match (random observations are unique).
+fn locate(store: &EpisodeStore, row: &[f32]) -> StateRef {
+    for (e, episode) in store.episodes().enumerate() {
+        for (step, candidate) in episode.observations.chunks(OBS).enumerate() {
+            if candidate == row {
+                return StateRef {
+                    episode: e as u64,
+                    step,
+                };
+            }
+        }
+    }
+    panic!("row not in the store");
+}
+
 fn only(rec: f32, dyn_: f32, nce: f32, stb: f32) -> RepresentationConfig {
     RepresentationConfig {
         rec_coef: rec,
@@ -379,20 +394,7 @@ fn contrastive_samples_respect_adjacency() {
     let store = store(3, 40, 11);
     let mut rng = StdRng::seed_from_u64(12);
     let batch = store.sample_contrastive(200, 3, 6, H, &mut rng).unwrap();
-    // find a row's state by exact match (random observations are unique)
-    let locate = |row: &[f32]| -> StateRef {
-        for (e, episode) in store.episodes().enumerate() {
-            for (step, candidate) in episode.observations.chunks(OBS).enumerate() {
-                if candidate == row {
-                    return StateRef {
-                        episode: e as u64,
-                        step,
-                    };
-                }
-            }
-        }
-        panic!("row not in the store");
-    };
+    let locate = |row: &[f32]| locate(&store, row);
     let mut same_episode_negatives = 0;
     for (i, anchor) in batch.anchor_refs.iter().enumerate() {
         assert_eq!(locate(&batch.anchors[i * OBS..(i + 1) * OBS]), *anchor);
@@ -464,4 +466,122 @@ fn the_store_is_fifo_and_its_start_set_is_the_first_h_states() {
         actions: vec![],
     });
     assert_eq!(s.len(), 3, "an episode without a transition is ignored");
+}
+
+#[test]
+fn the_slowness_objective_equals_the_hand_computed_value_with_its_margin() {
+    let device = Backend::Flex.device();
+    let z = t2(2, 2, vec![0.0, 0.0, 1.0, 1.0], &device);
+    let z_next = t2(2, 2, vec![0.0, 1.0, 1.0, 1.0], &device);
+    let z_far = t2(2, 2, vec![1.0, 1.0, 1.0, 1.0], &device);
+    // row 0: slow (0 + 1) / 2 = 0.5, far (1 + 1) / 2 = 1, so the hinge max(0, m - 1)
+    // row 1: slow 0, far 0, so the hinge is m
+    for (margin, expected) in [
+        (1.0, (0.5 + 0.0 + 0.0 + 1.0) / 2.0),
+        (2.0, (1.5 + 2.0) / 2.0),
+    ] {
+        let value = values(loss::slowness_loss(
+            z.clone(),
+            z_next.clone(),
+            z_far.clone(),
+            margin,
+        ))[0];
+        assert!((value - expected).abs() < 1e-6, "m = {margin}: {value}");
+    }
+}
+
+#[test]
+fn slowness_triples_are_one_step_and_h_steps_apart_in_one_episode() {
+    let mut store = store(3, 40, 21);
+    // a short episode: 3 transitions, fewer than H
+    let mut rng = StdRng::seed_from_u64(22);
+    store.push(Episode {
+        observations: random(4 * OBS, &mut rng),
+        actions: random(3 * ACT, &mut rng),
+    });
+    let locate = |row: &[f32]| locate(&store, row);
+    let batch = store.sample_slowness(300, H, &mut rng).unwrap();
+    let rows = |data: &[f32]| data.chunks(OBS).map(locate).collect::<Vec<_>>();
+    let (now, next, far) = (
+        rows(&batch.states),
+        rows(&batch.next_states),
+        rows(&batch.far_states),
+    );
+    assert_eq!((now.len(), next.len(), far.len()), (300, 300, 300));
+    let mut short = 0;
+    for ((s, n), f) in now.iter().zip(&next).zip(&far) {
+        assert_eq!((n.episode, n.step), (s.episode, s.step + 1));
+        assert_eq!(f.episode, s.episode);
+        if s.episode == 3 {
+            // drawn again 16 times before it is kept: the far state is the last one
+            short += 1;
+            assert_eq!(f.step, 3);
+        } else {
+            assert_eq!(f.step, s.step + H, "{s:?} {f:?}");
+        }
+    }
+    assert!(short < 3, "starts near an episode's end are drawn again");
+    assert!(
+        EpisodeStore::new(OBS, ACT, 5)
+            .sample_slowness(1, H, &mut rng)
+            .is_none()
+    );
+}
+
+#[test]
+fn a_lesson_step_reports_the_slowness_term_alone_and_moves_phi() {
+    let cfg = RepresentationConfig {
+        slowness_coef: 1.0,
+        ..only(0.0, 0.0, 0.0, 0.0)
+    };
+    let store = store(4, 30, 23);
+    let mut rng = StdRng::seed_from_u64(24);
+    let mut repr = Representation::new(&cfg, H, OBS, ACT, Backend::Flex, 25);
+    repr.begin_round(&store, &mut rng).unwrap();
+    let batch = repr.sample_batch(&store, &mut rng).unwrap();
+    let triples = batch.slowness.clone().expect("the term is on");
+    assert!(batch.contrastive.is_none() && batch.stability_states.is_empty());
+    // the value phi gives before the step, by hand
+    let z = |rows: &[f32]| repr.encode_causal(rows).unwrap();
+    let (z_now, z_next, z_far) = (
+        z(&triples.states),
+        z(&triples.next_states),
+        z(&triples.far_states),
+    );
+    let mean_sq =
+        |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>() / 2.0;
+    let n = z_now.len() / 2;
+    let expected = (0..n)
+        .map(|i| {
+            let r = 2 * i..2 * i + 2;
+            mean_sq(&z_now[r.clone()], &z_next[r.clone()])
+                + (1.0 - mean_sq(&z_now[r.clone()], &z_far[r])).max(0.0)
+        })
+        .sum::<f32>()
+        / n as f32;
+    let before = repr.encode_causal(&triples.states).unwrap();
+    let losses = repr.update(&batch).unwrap();
+    assert_eq!(
+        (
+            losses.reconstruction,
+            losses.dynamics,
+            losses.nce,
+            losses.stability
+        ),
+        (None, None, None, None)
+    );
+    let slowness = losses.slowness.unwrap();
+    assert!(
+        (slowness - expected).abs() < 1e-4,
+        "{slowness} vs {expected}"
+    );
+    assert!((losses.total - slowness).abs() < 1e-6);
+    assert_ne!(
+        repr.encode_causal(&triples.states).unwrap(),
+        before,
+        "phi moved"
+    );
+    // off by default: CSR's batches carry no triples and report no term
+    let (_, csr, _) = step(&only(2.0, 1.0, 5.0, 0.1));
+    assert_eq!(csr.slowness, None);
 }

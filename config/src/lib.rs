@@ -38,7 +38,7 @@ use serde::{Deserialize, Serialize};
 pub use error::ConfigError;
 pub use sections::{
     CountBound, CountStaleness, DynamicsGradient, ExplorationConfig, HierarchyConfig,
-    IntrinsicReward, LearnerConfig, RepresentationConfig, StabilitySampling, SubgoalSpace,
+    IntrinsicReward, LearnerConfig, Method, RepresentationConfig, StabilitySampling, SubgoalSpace,
     TaskConfig, Td3Config,
 };
 
@@ -51,6 +51,9 @@ pub const SCHEMA_VERSION: u32 = 1;
 pub struct Config {
     /// Schema version of the file; must equal [`SCHEMA_VERSION`].
     pub version: u32,
+    /// The method this config trains (default `csr`); validation holds the sections to it.
+    #[serde(default)]
+    pub method: Method,
     /// Which environment to train on.
     #[serde(default)]
     pub task: TaskConfig,

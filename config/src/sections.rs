@@ -187,6 +187,13 @@ pub struct RepresentationConfig {
     pub nce_negatives: usize,
     /// Coefficient beta of L_stb in eq. (10) (Table II: 0.1). 0 disables the term.
     pub stb_coef: f32,
+    /// Coefficient of LESSON's slowness objective (not CSR's: `method = "lesson"` only; 0
+    /// disables it): consecutive states close in the subgoal space, states H steps apart at
+    /// least `slowness_margin` apart (mean squared difference per dimension).
+    pub slowness_coef: f32,
+    /// The margin of the slowness objective's hinge (LESSON's code: 1), which fixes the
+    /// latent scale at about sqrt(2 margin) units per H steps.
+    pub slowness_margin: f32,
     /// Fraction of buffer states with the lowest L_nce that form the priority set (paper: 30%).
     pub priority_fraction: f32,
     /// How L_stb draws from the priority set and the start set: `union` (uniform over both
@@ -227,6 +234,8 @@ impl Default for RepresentationConfig {
             nce_positives: 4,
             nce_negatives: 32,
             stb_coef: 0.1,
+            slowness_coef: 0.0,
+            slowness_margin: 1.0,
             priority_fraction: 0.3,
             stability_sampling: StabilitySampling::Union,
             update_every_episodes: 100,
@@ -257,6 +266,30 @@ pub enum StabilitySampling {
     Union,
     /// Each draw from the priority set with the share a full-size priority set would have.
     PaperProportions,
+}
+
+/// Which method a config trains (`method`, top level): what the bundle names, what the actors
+/// check, what `csr plot curves` tells apart.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// CSR (the paper): the causal representation's terms, RND and counts.
+    #[default]
+    Csr,
+    /// LESSON (Li et al., ICLR 2021) in this system's two-level TD3 agent: a subgoal space
+    /// learned with the slowness objective alone, no causal model, no stability term, no
+    /// exploration bonus.
+    Lesson,
+}
+
+impl Method {
+    /// The method's name, as configs, bundles and plots write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Csr => "csr",
+            Method::Lesson => "lesson",
+        }
+    }
 }
 
 /// What the subgoal space is (`representation.subgoal_space`).

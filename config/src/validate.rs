@@ -1,6 +1,6 @@
 //! Value checks that TOML types cannot express. Each failure names the dotted key.
 
-use crate::{Config, SCHEMA_VERSION, SubgoalSpace};
+use crate::{Config, Method, SCHEMA_VERSION, SubgoalSpace};
 
 /// A failed check: the dotted key and what is wrong with its value.
 pub(crate) type Invalid = (String, String);
@@ -126,6 +126,9 @@ impl Config {
         at_least_one("representation.nce_positives", r.nce_positives as u64)?;
         at_least_one("representation.nce_negatives", r.nce_negatives as u64)?;
         non_negative("representation.stb_coef", r.stb_coef.into())?;
+        non_negative("representation.slowness_coef", r.slowness_coef.into())?;
+        positive("representation.slowness_margin", r.slowness_margin.into())?;
+        self.validate_method()?;
         unit_interval(
             "representation.priority_fraction",
             r.priority_fraction.into(),
@@ -193,5 +196,48 @@ impl Config {
             ));
         }
         Ok(())
+    }
+}
+
+impl Config {
+    /// Holds the sections to what `method` is: CSR has no slowness term; LESSON has that term
+    /// alone, in a learned subgoal space, with neither RND nor counts.
+    fn validate_method(&self) -> Result<(), Invalid> {
+        let r = &self.representation;
+        let e = &self.exploration;
+        match self.method {
+            Method::Csr if r.slowness_coef != 0.0 => Err(fail(
+                "representation.slowness_coef",
+                format!(
+                    "is LESSON's objective: must be 0 with method = \"csr\", got {}",
+                    r.slowness_coef
+                ),
+            )),
+            Method::Csr => Ok(()),
+            Method::Lesson => {
+                let off = [
+                    ("representation.rec_coef", r.rec_coef != 0.0),
+                    ("representation.dyn_coef", r.dyn_coef != 0.0),
+                    ("representation.nce_coef", r.nce_coef != 0.0),
+                    ("representation.stb_coef", r.stb_coef != 0.0),
+                    ("exploration.rnd", e.rnd),
+                    ("exploration.count", e.count),
+                ];
+                if let Some((key, _)) = off.iter().find(|(_, on)| *on) {
+                    return Err(fail(
+                        key,
+                        "is CSR's, not LESSON's: must be 0 (or false) with method = \"lesson\"",
+                    ));
+                }
+                positive("representation.slowness_coef", r.slowness_coef.into())?;
+                if r.subgoal_space != SubgoalSpace::Learned {
+                    return Err(fail(
+                        "representation.subgoal_space",
+                        "must be \"learned\" with method = \"lesson\" (its subgoal space is learned)",
+                    ));
+                }
+                Ok(())
+            }
+        }
     }
 }

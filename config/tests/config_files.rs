@@ -217,3 +217,75 @@ fn overrides_set_keys_and_name_the_bad_ones() {
         assert!(message.contains(malformed), "{message}");
     }
 }
+
+#[test]
+fn every_baseline_config_loads_and_names_its_method_and_task() {
+    let mut seen = 0;
+    for entry in std::fs::read_dir(configs_dir().join("baselines")).unwrap() {
+        let path = entry.unwrap().path();
+        let config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let stem = path.file_stem().unwrap().to_str().unwrap();
+        assert_eq!(
+            stem,
+            format!("{}-{}", config.task.name, config.method.name()),
+            "<task>-<method>.toml"
+        );
+        seen += 1;
+    }
+    assert!(seen >= 1);
+}
+
+#[test]
+fn a_method_holds_the_sections_to_its_own_terms() {
+    let lesson = || {
+        std::fs::read_to_string(configs_dir().join("baselines/pointmaze-u-lesson.toml")).unwrap()
+    };
+    let key_of = |text: &str| match Config::from_toml_str(text, "m.toml").unwrap_err() {
+        ConfigError::Invalid { key, .. } => key,
+        other => panic!("expected Invalid, got {other}"),
+    };
+    // CSR with LESSON's term
+    let csr = antmaze_u_text().replace("stb_coef = 0.1", "stb_coef = 0.1\nslowness_coef = 1.0");
+    assert_eq!(key_of(&csr), "representation.slowness_coef");
+    // LESSON with one of CSR's terms or explorations, or without its own term
+    for (from, to, key) in [
+        (
+            "nce_coef = 0.0",
+            "nce_coef = 5.0",
+            "representation.nce_coef",
+        ),
+        (
+            "rec_coef = 0.0",
+            "rec_coef = 2.0",
+            "representation.rec_coef",
+        ),
+        ("count = false", "count = true", "exploration.count"),
+        (
+            "slowness_coef = 1.0",
+            "slowness_coef = 0.0",
+            "representation.slowness_coef",
+        ),
+        (
+            "subgoal_space = \"learned\"",
+            "subgoal_space = \"xy\"",
+            "representation.subgoal_space",
+        ),
+        (
+            "slowness_margin = 1.0",
+            "slowness_margin = 0.0",
+            "representation.slowness_margin",
+        ),
+    ] {
+        let text = lesson().replace(from, to);
+        assert_ne!(text, lesson(), "{from} not in the file");
+        assert_eq!(key_of(&text), key, "{to}");
+    }
+    let unknown = lesson().replace("method = \"lesson\"", "method = \"hrac\"");
+    let message = Config::from_toml_str(&unknown, "m.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("method") && message.contains("hrac"),
+        "{message}"
+    );
+}

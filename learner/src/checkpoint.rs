@@ -396,9 +396,10 @@ pub fn load_config(dir: &Path) -> Result<Config, CheckpointError> {
     Ok(Config::from_toml_str(&text, &path.display().to_string())?)
 }
 
-/// The policy bundle stored in a checkpoint, with empty visit counts (evaluation does not
-/// explore). The weights are checked when the actor's networks load them.
-pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle, CheckpointError> {
+/// The policy bundle stored in a checkpoint of a run of `config` (its method, and `shapes`),
+/// with empty visit counts (evaluation does not explore). The weights are checked when the
+/// actor's networks load them.
+pub fn load_bundle(dir: &Path, config: &Config, shapes: Shapes) -> Result<Bundle, CheckpointError> {
     let dir = checkpoint_dir(dir);
     let state = read_state(&dir)?;
     let read = |name: &str| read_checked(&dir, &state, name);
@@ -407,7 +408,7 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
         // Evaluation runs one bundle; no actor compares it with another.
         learner_instance: 0,
         shapes,
-        method: networks::METHOD.into(),
+        method: config.method.name().into(),
         networks: NamedWeights::list(
             networks::IN_BUNDLE
                 .iter()
@@ -415,7 +416,7 @@ pub fn load_bundle(dir: &Path, shapes: Shapes, cell_size: f32) -> Result<Bundle,
                 .collect::<Result<Vec<_>, CheckpointError>>()?,
         ),
         counts: CountSnapshot {
-            cell_size,
+            cell_size: config.exploration.count_cell_size,
             coords: Vec::new(),
             counts: Vec::new(),
         },
@@ -530,9 +531,9 @@ mod tests {
 
     /// The low-level actor a reader of `run_dir` finds (the config must load too).
     fn stored_low_actor(run_dir: &Path) -> Vec<u8> {
-        load_config(run_dir).unwrap();
+        let config = load_config(run_dir).unwrap();
         let shapes = trainer(0).shapes().clone();
-        let bundle = load_bundle(run_dir, shapes, 1.0).unwrap();
+        let bundle = load_bundle(run_dir, &config, shapes).unwrap();
         bundle.network(networks::LOW_ACTOR).unwrap().to_vec()
     }
 
@@ -633,7 +634,7 @@ mod tests {
         save(&trainer, run_dir).unwrap();
         let state_path = saved.path.join(STATE_FILE);
         std::fs::write(&state_path, "version = 0\nenv_steps = 0\nepisodes = 0\n").unwrap();
-        assert!(load_bundle(run_dir, shapes, 1.0).is_ok());
+        assert!(load_bundle(run_dir, trainer.config(), shapes).is_ok());
         let text = resume(run_dir, Backend::default())
             .err()
             .unwrap()

@@ -380,7 +380,7 @@ impl Trainer {
             version: self.version,
             learner_instance: self.instance,
             shapes: self.shapes.clone(),
-            method: networks::METHOD.into(),
+            method: self.config.method.name().into(),
             networks: NamedWeights::list(self.bundle_networks()?),
             counts: counts_to_wire(&self.subgoals.counts.snapshot()),
         })
@@ -812,7 +812,7 @@ pub(crate) mod tests {
         let (config, shapes) = small_run();
         let trainer = Trainer::new(&config, shapes, Backend::default()).unwrap();
         let bundle = trainer.bundle().unwrap();
-        assert_eq!(bundle.method, networks::METHOD);
+        assert_eq!(bundle.method, "csr");
         let names: Vec<&str> = bundle.networks.iter().map(|n| n.name.as_str()).collect();
         assert_eq!(names, networks::IN_BUNDLE, "what load_bundle reads back");
         bundle.validate(trainer.shapes()).unwrap();

@@ -197,7 +197,7 @@ struct Panel {
 impl Panel {
     fn of(folder: &Path, config: &Config, states: &[f32]) -> anyhow::Result<Self> {
         let shapes = csr_learner::run_shapes(config)?;
-        let bundle = checkpoint::load_bundle(folder, shapes.clone(), 1.0)?;
+        let bundle = checkpoint::load_bundle(folder, config, shapes.clone())?;
         if shapes.subgoal_dim != 2 {
             return Err(anyhow!(
                 "{}: a {}-d subgoal space; the plot draws 2-d ones",

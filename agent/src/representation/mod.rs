@@ -56,7 +56,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::FusedAdam;
 use crate::device::Backend;
-use crate::episodes::{ContrastiveBatch, EpisodeStore, StateRef, TransitionBatch};
+use crate::episodes::{ContrastiveBatch, EpisodeStore, SlownessBatch, StateRef, TransitionBatch};
 use crate::subgoal_space::{self, SubgoalEncoder};
 use crate::{AgentError, loss, state, weights};
 pub(crate) use encoder::{row_count, tensor};
@@ -192,6 +192,8 @@ pub struct ReprBatch {
     pub contrastive: Option<ContrastiveBatch>,
     /// States of `S_prio u S_start` for `L_stb` (9), `[n, obs_dim]`; empty when the term is off.
     pub stability_states: Vec<f32>,
+    /// Triples for LESSON's slowness objective; `None` when the term is off.
+    pub slowness: Option<SlownessBatch>,
 }
 
 /// What one [`Representation::update`] measured, each term before its coefficient; `None` for
@@ -206,7 +208,9 @@ pub struct ReprLosses {
     pub nce: Option<f32>,
     /// `L_stb`, eq. (9).
     pub stability: Option<f32>,
-    /// `L_repr`, eq. (10), with its coefficients.
+    /// LESSON's slowness objective ([`loss::slowness_loss`]; `method = "lesson"` only).
+    pub slowness: Option<f32>,
+    /// `L_repr`, eq. (10), with its coefficients, plus the slowness term with its own.
     pub total: f32,
 }
 
@@ -420,10 +424,14 @@ impl Representation {
         } else {
             Vec::new()
         };
+        let slowness = (cfg.slowness_coef > 0.0)
+            .then(|| store.sample_slowness(n, self.window, rng))
+            .flatten();
         Some(ReprBatch {
             transitions: store.sample_transitions(n, rng),
             contrastive,
             stability_states,
+            slowness,
         })
     }
 
@@ -463,12 +471,26 @@ impl Representation {
         } else {
             None
         };
+        let slowness_blocks = match &batch.slowness {
+            Some(b) if cfg.slowness_coef > 0.0 => {
+                let n = row_count(&b.states, od, "slowness state")?;
+                check_rows(&b.next_states, n, od, "slowness next state")?;
+                check_rows(&b.far_states, n, od, "slowness far state")?;
+                Some([
+                    stack.push(&b.states),
+                    stack.push(&b.next_states),
+                    stack.push(&b.far_states),
+                ])
+            }
+            _ => None,
+        };
         if stack.rows() == 0 {
             return Ok(ReprLosses {
                 reconstruction: None,
                 dynamics: None,
                 nce: None,
                 stability: None,
+                slowness: None,
                 total: 0.0,
             });
         }
@@ -534,6 +556,12 @@ impl Representation {
             loss::stability_loss(stack::rows(&z_c, &block), old.autodiff())
         });
 
+        // ---- LESSON's slowness objective (method = "lesson" only) ----
+        let slowness = slowness_blocks.map(|[now, next, far]| {
+            let z = |block: &Block| stack::rows(&z_c, block);
+            loss::slowness_loss(z(&now), z(&next), z(&far), cfg.slowness_margin)
+        });
+
         // ---- L_repr (10), one step per optimiser ----
         let total = loss::representation_loss(
             causal,
@@ -541,7 +569,10 @@ impl Representation {
             stability.clone().unwrap_or_else(zero),
             cfg.nce_coef,
             cfg.stb_coef,
-        );
+        ) + slowness
+            .clone()
+            .unwrap_or_else(zero)
+            .mul_scalar(cfg.slowness_coef);
         let mut grads = total.backward();
         let encoder_grads = GradientsParams::from_module(&mut grads, &self.encoders);
         let dynamics_grads = GradientsParams::from_module(&mut grads, &self.dynamics);
@@ -562,6 +593,7 @@ impl Representation {
             dynamics: value(dynamics),
             nce: value(nce),
             stability: value(stability),
+            slowness: value(slowness),
             total: total.into_scalar::<f32>(),
         })
     }

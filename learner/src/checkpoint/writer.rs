@@ -113,7 +113,7 @@ mod tests {
         assert!(folder.join(STATE_FILE).is_file());
         // A snapshot holds the networks, not the training state: it evaluates, not resumes.
         let shapes = trainer.shapes().clone();
-        assert!(checkpoint::load_bundle(folder, shapes, 1.0).is_ok());
+        assert!(checkpoint::load_bundle(folder, trainer.config(), shapes).is_ok());
         let text = checkpoint::resume(folder, Backend::default())
             .err()
             .unwrap()

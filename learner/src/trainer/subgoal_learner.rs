@@ -158,7 +158,7 @@ impl SubgoalLearner {
     ) -> Result<(), AgentError> {
         self.representation
             .begin_round(&self.store, &mut self.rng)?;
-        let mut terms: [Mean; 5] = Default::default();
+        let mut terms: [Mean; 6] = Default::default();
         for _ in 0..config.representation.updates_per_round {
             let Some(batch) = self.representation.sample_batch(&self.store, &mut self.rng) else {
                 break;
@@ -169,17 +169,21 @@ impl SubgoalLearner {
                 losses.dynamics,
                 losses.nce,
                 losses.stability,
+                losses.slowness,
                 Some(losses.total),
             ];
             for (mean, value) in terms.iter_mut().zip(values) {
                 value.into_iter().for_each(|v| mean.add(v));
             }
         }
-        for (mean, key) in
-            terms
-                .iter()
-                .zip(["rec_loss", "dyn_loss", "nce_loss", "stb_loss", "repr_loss"])
-        {
+        for (mean, key) in terms.iter().zip([
+            "rec_loss",
+            "dyn_loss",
+            "nce_loss",
+            "stb_loss",
+            "slowness_loss",
+            "repr_loss",
+        ]) {
             mean.push_to(key, &mut round.losses);
         }
         let exploration = &config.exploration;
