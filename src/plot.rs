@@ -211,8 +211,17 @@ fn legend_labels(groups: &[Group]) -> Vec<String> {
                 .filter(|(key, value)| flat.iter().any(|other| other.get(*key) != Some(*value)))
                 .map(|(key, value)| format!("{key} = {value}"))
                 .collect();
+            let method = differing
+                .iter()
+                .find(|setting| setting.starts_with("method = "));
             let name = match (&group.config, differing.is_empty()) {
                 (_, false) if differing.join(", ").len() <= LEGEND_CHARS => differing.join(", "),
+                // methods differ in many settings: the method names the group
+                (_, false) if method.is_some() => format!(
+                    "{} and {} more settings",
+                    method.expect("just found"),
+                    differing.len() - 1
+                ),
                 (_, false) => group.names.join(" "),
                 (Some(config), true) => config.task.name.clone(),
                 (None, true) => "run without a config".to_string(),
@@ -438,6 +447,21 @@ mod tests {
         };
         let labels = legend_labels(&[group(|_| {}, "plain"), group(many, "changed")]);
         assert_eq!(labels, ["plain (n = 1)", "changed (n = 1)"]);
+        let lesson = |c: &mut Config| {
+            c.method = csr_config::Method::Lesson;
+            c.exploration.rnd = false;
+            c.td3.actor_lr = 0.5;
+            c.td3.critic_lr = 0.5;
+            c.hierarchy.hindsight_goals = 3;
+        };
+        let labels = legend_labels(&[group(|_| {}, "s0"), group(lesson, "s0")]);
+        assert_eq!(
+            labels,
+            [
+                "method = \"csr\" and 4 more settings (n = 1)",
+                "method = \"lesson\" and 4 more settings (n = 1)"
+            ]
+        );
     }
 
     #[test]
