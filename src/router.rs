@@ -1,7 +1,8 @@
 //! `csr router`: a Zenoh router for runs whose actors are on other hosts or networks. The
 //! learner and the actors connect to it (the learner needs no open port of its own), and with
-//! a file from `deploy/make-certs.sh --router` it holds the TLS and the access control that a
-//! learner holds when actors connect to it directly. It carries any run: it knows no run id.
+//! the `router.json5` that `deploy/make-certs.sh` writes when `CSR_ROUTER_HOSTS` is set it
+//! holds the TLS and the access control that a learner holds when actors connect to it
+//! directly. It carries any run: it knows no run id.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;

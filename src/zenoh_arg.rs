@@ -29,7 +29,8 @@ impl ZenohConfigArg {
     }
 }
 
-/// Where the default listener of a process that others connect to is.
+/// Where a learner or a router listens when neither `--listen` nor a `--zenoh-config` file
+/// says.
 const DEFAULT_LISTEN: &str = "tcp/0.0.0.0:7447";
 
 /// Where a process that others connect to (the learner, a router) listens and connects.

@@ -1,8 +1,8 @@
-//! The docker compose deployment (`deploy/compose.yaml`): the image; a learner and a router on
-//! one network and the actors on another, over mutual TLS with the router's access control;
-//! actor containers without a certificate refused, and one with another actor's certificate
-//! getting nothing through; a scaled actor service, a killed actor restarted by compose, an
-//! actor cut off the network for 20 s and taken back, a restarted learner container going on
+//! The docker compose deployment (`deploy/compose.yaml`): the image; mutual TLS with the
+//! learner's access control; actor containers without a certificate refused, and one with
+//! another actor's certificate getting nothing through; a scaled actor service, a killed actor
+//! restarted by compose, an actor cut off the network for 20 s publishing again after it, a
+//! restarted learner container going on
 //! from its checkpoint in the volume, `stop` leaving a checkpoint that `csr eval` reads from
 //! the volume. Skipped, saying so, where no Docker engine or compose answers.
 
@@ -66,7 +66,7 @@ impl Project {
             None => command.arg("--rm"),
         };
         command
-            .args(["--network", &format!("{}_frontend", self.name)])
+            .args(["--network", &format!("{}_default", self.name)])
             .args(["-v", &format!("{}:/run/secrets:ro", certs.display())])
             .args([image, "actor", "--run-id", "compose"])
             .args(args);
@@ -126,7 +126,7 @@ fn run_ok(command: &mut Command, what: &str) -> Output {
 }
 
 #[test]
-fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
+fn compose_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
  {
     if !docker_available() {
         eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
@@ -148,15 +148,15 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
         Command::new(repo().join("deploy/make-certs.sh"))
             .arg(&certs)
             .args(["--group", "compose-actor", "a1"])
-            .env("CSR_ROUTER_HOSTS", "router,localhost")
+            .env("CSR_LEARNER_HOSTS", "learner,localhost")
             .env("CSR_CERT_DIR", "/run/secrets"),
         "make-certs.sh",
     );
     // Files on the host, for a container without a client certificate and for this test's
-    // own session with a1's certificate through the router's published port.
+    // own session with a1's certificate through the learner's published port.
     std::fs::write(
         certs.join("no-cert.json5"),
-        r#"{ mode: "client", connect: { endpoints: ["tls/router:7447"] },
+        r#"{ connect: { endpoints: ["tls/learner:7447"] },
              transport: { link: { tls: { root_ca_certificate: "/run/secrets/ca.pem" } } } }"#,
     )
     .unwrap();
@@ -180,20 +180,20 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
     };
     run_ok(
         &mut project.command(&["up", "-d", "--scale", "actor=0"]),
-        "docker-compose up (learner and router)",
+        "docker-compose up (the learner alone)",
     );
     let learner = format!("{}_learner_1", project.name);
     wait_for(
-        "the learner healthy through the router",
+        "the learner healthy",
         Duration::from_secs(120),
         &project,
         || project.inspect(&learner, "{{.State.Health.Status}}") == "healthy",
     );
-    // While no actor has joined: plain TCP to the router's TLS port, and TLS without a client
+    // While no actor has joined: plain TCP to the learner's TLS port, and TLS without a client
     // certificate. Neither joins (each gives up after its join timeout), so nothing of theirs
     // reaches the replay.
     let mut refused: Vec<_> = [
-        ["--id", "plain", "--connect", "tcp/router:7447"],
+        ["--id", "plain", "--connect", "tcp/learner:7447"],
         [
             "--id",
             "anonymous",
@@ -225,7 +225,7 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
         "an actor without a certificate reached the learner:\n{log}"
     );
     // a1's certificate under a2's id: it joins the session (it has a certificate) and reads
-    // the bundle, but the router lets nothing it puts under a2's keys through.
+    // the bundle, but the learner's access control lets nothing it puts under a2's keys in.
     let impostor = format!("{}_impostor", project.name);
     run_ok(
         &mut project.actor(
@@ -252,7 +252,7 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
     wait_for("an evaluation", Duration::from_secs(240), &project, || {
         project.logs("learner").contains("evaluation step=")
     });
-    // a1's certificate putting `control` from this host, through the router's published
+    // a1's certificate putting `control` from this host, through the learner's published
     // port (only the learner and the operator may): no actor stops.
     let config = repo().join("configs/pointmaze-u.toml");
     common::put_control_stop(
@@ -298,45 +298,41 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
             })
         },
     );
-    // The other actor cut off the network for 20 s. The router lets its link go within the
-    // cut (zenoh's 10 s lease, or sooner the router's 5 s wait on a blocked link: with the
-    // 60 s of other processes one cut actor stopped the whole run for a minute), and with it
-    // the actor's liveliness token, so the learner lets the actor go during the cut and takes
-    // it back when it reconnects; nothing it sent before the cut is taken twice (the intake
-    // refuses a chunk that does not come after the last one taken).
+    // The other actor cut off the network for 20 s. The learner trains on with the first
+    // actor during the cut (a put blocked on the cut link holds the learner for its 5 s at
+    // most: with the 60 s of other processes one cut actor stopped the whole run for a minute,
+    // so a progress line, due every 30 s, must come within 40 s). After the cut the actor
+    // publishes again, and nothing it sent before the cut is taken twice (the intake refuses
+    // a chunk that does not come after the last one taken).
     let cut = format!("{}_actor_2", project.name);
-    let network = format!("{}_frontend", project.name);
+    let network = format!("{}_default", project.name);
     let cut_id = format!("actor-{}-1", project.inspect(&cut, "{{.Config.Hostname}}"));
-    let left = format!("actor left actor={cut_id}");
-    let left_before = project.logs("learner").matches(&left).count();
+    let cut_steps = || actor_steps(&copied_metrics(&learner, &dir), &cut_id);
+    let steps_before_cut = cut_steps();
+    let progress_before = project.logs("learner").matches("progress: ").count();
     run_ok(
         Command::new("docker").args(["network", "disconnect", &network, &cut]),
         "docker network disconnect",
     );
     let cut_at = Instant::now();
     wait_for(
-        "the learner letting the cut actor go during the cut",
-        Duration::from_secs(20),
+        "the learner training on during the cut",
+        Duration::from_secs(40),
         &project,
-        || project.logs("learner").matches(&left).count() > left_before,
+        || project.logs("learner").matches("progress: ").count() > progress_before,
     );
     std::thread::sleep(Duration::from_secs(20).saturating_sub(cut_at.elapsed()));
+    let steps_in_cut = cut_steps();
+    assert!(steps_in_cut >= steps_before_cut);
     run_ok(
         Command::new("docker").args(["network", "connect", &network, &cut]),
         "docker network connect",
     );
     wait_for(
-        "the cut actor back",
+        "the cut actor publishing again",
         Duration::from_secs(120),
         &project,
-        || {
-            let log = project.logs("learner");
-            log.rsplit_once(&left).is_some_and(|(_, after)| {
-                ["actor alive", "actor back", "actor restarted"]
-                    .iter()
-                    .any(|line| after.contains(&format!("{line} actor={cut_id}")))
-            })
-        },
+        || cut_steps() > steps_in_cut,
     );
     // The learner container restarted (SIGTERM, so it checkpoints first): the same command
     // line, with `--resume-existing`, goes on from the checkpoint in the volume, and the
@@ -410,7 +406,17 @@ fn compose_trains_through_a_router_refuses_actors_without_their_rights_and_survi
     let _ = std::fs::remove_dir_all(Path::new(&dir));
 }
 
-/// The learner's `metrics.csv`, copied out of its (stopped) container into `dir`.
+/// The last `actor/<id>/env_steps` of a `metrics.csv` (0 before the first).
+fn actor_steps(metrics: &str, id: &str) -> f64 {
+    let key = format!(",actor/{id}/env_steps,");
+    metrics
+        .lines()
+        .rev()
+        .find_map(|line| line.split_once(&key)?.1.trim().parse().ok())
+        .unwrap_or(0.0)
+}
+
+/// The learner's `metrics.csv`, copied out of its container (running or stopped) into `dir`.
 fn copied_metrics(learner: &str, dir: &Path) -> String {
     let to: PathBuf = dir.join("metrics.csv");
     run_ok(
