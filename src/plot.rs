@@ -214,17 +214,15 @@ fn legend_labels(groups: &[Group]) -> Vec<String> {
             let method = differing
                 .iter()
                 .find(|setting| setting.starts_with("method = "));
-            let name = match (&group.config, differing.is_empty()) {
-                (_, false) if differing.join(", ").len() <= LEGEND_CHARS => differing.join(", "),
+            let name = match (&group.config, differing.is_empty(), method) {
+                (_, false, _) if differing.join(", ").len() <= LEGEND_CHARS => differing.join(", "),
                 // methods differ in many settings: the method names the group
-                (_, false) if method.is_some() => format!(
-                    "{} and {} more settings",
-                    method.expect("just found"),
-                    differing.len() - 1
-                ),
-                (_, false) => group.names.join(" "),
-                (Some(config), true) => config.task.name.clone(),
-                (None, true) => "run without a config".to_string(),
+                (_, false, Some(method)) => {
+                    format!("{method} and {} more settings", differing.len() - 1)
+                }
+                (_, false, None) => group.names.join(" "),
+                (Some(config), true, _) => config.task.name.clone(),
+                (None, true, _) => "run without a config".to_string(),
             };
             format!("{name} ({})", run_count(&group.series))
         })

@@ -390,24 +390,22 @@ impl EpisodeStore {
             next_states: Vec::with_capacity(n * o),
             far_states: Vec::with_capacity(n * o),
         };
-        fn row(episode: &Episode, k: usize, o: usize) -> &[f32] {
-            &episode.observations[k * o..(k + 1) * o]
-        }
+        let held = "a sampled state is held by the store";
+        let last = |s: StateRef| self.steps(self.episode(s.episode).expect(held));
+        let row = |s: StateRef| self.state(s).expect(held);
         for _ in 0..n {
             let mut start = self.sample_transition_start(rng);
             for _ in 0..16 {
-                let episode = &self.episodes[(start.episode - self.first_id) as usize];
-                if start.step + offset <= self.steps(episode) {
+                if start.step + offset <= last(start) {
                     break;
                 }
                 start = self.sample_transition_start(rng);
             }
-            let episode = &self.episodes[(start.episode - self.first_id) as usize];
-            let j = start.step;
-            batch.states.extend_from_slice(row(episode, j, o));
-            batch.next_states.extend_from_slice(row(episode, j + 1, o));
-            let far = (j + offset).min(self.steps(episode));
-            batch.far_states.extend_from_slice(row(episode, far, o));
+            let at = |step| StateRef { step, ..start };
+            batch.states.extend_from_slice(row(start));
+            batch.next_states.extend_from_slice(row(at(start.step + 1)));
+            let far = (start.step + offset).min(last(start));
+            batch.far_states.extend_from_slice(row(at(far)));
         }
         Some(batch)
     }

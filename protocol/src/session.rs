@@ -58,18 +58,28 @@ impl RunAddress {
             &self.listen,
             &self.connect,
             self.zenoh_config.as_deref(),
-            (PEER_MODE, block_before_close),
+            Base {
+                mode: PEER_MODE,
+                block_before_close,
+            },
         )
     }
 }
 
-/// [`RunAddress::session_config`]'s three layers, for any run or none.
-/// `base` is the mode and the blocked-link patience of [`defaults`].
+/// What differs between the processes' [`defaults`]: the mode (json5) and the blocked-link
+/// patience in microseconds.
+#[derive(Debug, Clone, Copy)]
+struct Base {
+    mode: &'static str,
+    block_before_close: u64,
+}
+
+/// [`RunAddress::session_config`]'s three layers, for any run or none, over `base`.
 fn layered_config(
     listen: &[String],
     connect: &[String],
     zenoh_config: Option<&Path>,
-    base: (&str, u64),
+    base: Base,
 ) -> Result<Config, ProtocolError> {
     let Some(path) = zenoh_config else {
         return config_over_defaults(listen, connect, base);
@@ -98,7 +108,10 @@ pub fn router_config(
         listen,
         connect,
         zenoh_config,
-        (ROUTER_MODE, LEARNER_BLOCK_BEFORE_CLOSE_MICROS),
+        Base {
+            mode: ROUTER_MODE,
+            block_before_close: LEARNER_BLOCK_BEFORE_CLOSE_MICROS,
+        },
     )?;
     let mode = config.get_json("mode").unwrap_or_default();
     if let (Some(path), false) = (zenoh_config, mode == ROUTER_MODE) {
@@ -120,22 +133,22 @@ const ROUTER_MODE: &str = "\"router\"";
 /// endpoints: a process listens only where it is told to (Zenoh's own default has every peer
 /// listen on a random TCP port of every interface, which gossip then tells other peers about:
 /// a direct way to an actor around the learner and its access control).
-fn defaults((mode, block_before_close): (&str, u64)) -> [(&'static str, String); 5] {
+fn defaults(base: Base) -> [(&'static str, String); 5] {
     [
         ("listen/endpoints", "[]".into()),
         ("connect/endpoints", "[]".into()),
-        ("mode", mode.into()),
+        ("mode", base.mode.into()),
         ("scouting/multicast/enabled", "false".into()),
         (
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
-            block_before_close.to_string(),
+            base.block_before_close.to_string(),
         ),
     ]
 }
 
 /// A Zenoh configuration file over [`defaults`]: the file's keys as Zenoh reads them, and
 /// each default the file does not set.
-fn config_file(path: &Path, base: (&str, u64)) -> Result<Config, ProtocolError> {
+fn config_file(path: &Path, base: Base) -> Result<Config, ProtocolError> {
     let bad = |reason: String| ProtocolError::ZenohConfig {
         path: path.to_path_buf(),
         reason,
@@ -165,13 +178,17 @@ fn set(config: &mut Config, key: &str, value: String) -> Result<(), ProtocolErro
 /// as `tcp/127.0.0.1:7447`), with multicast scouting off, as containers and loopback tests
 /// need, and blocked publishers patient ([`BLOCK_BEFORE_CLOSE_MICROS`]). Either list may be empty: the learner usually listens, actors connect.
 pub fn peer_config(listen: &[String], connect: &[String]) -> Result<Config, ProtocolError> {
-    config_over_defaults(listen, connect, (PEER_MODE, BLOCK_BEFORE_CLOSE_MICROS))
+    let base = Base {
+        mode: PEER_MODE,
+        block_before_close: BLOCK_BEFORE_CLOSE_MICROS,
+    };
+    config_over_defaults(listen, connect, base)
 }
 
 fn config_over_defaults(
     listen: &[String],
     connect: &[String],
-    base: (&str, u64),
+    base: Base,
 ) -> Result<Config, ProtocolError> {
     let mut config = Config::default();
     for (key, value) in defaults(base) {
