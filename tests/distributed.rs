@@ -1168,16 +1168,20 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
     )
     .unwrap();
     let mut anonymous = actor("anonymous", Some(&no_cert), &endpoint);
-    // a1's certificate under another id: access control refuses what it puts on that id's
-    // keys, and it cannot subscribe to that id's credit.
+    // a1's certificate under another id: access control refuses its hello on a2's key (and
+    // whatever it would put on a2's keys), so it never joins and gives up.
     let mut impostor = actor("a2", Some(&a1_config), &endpoint);
-    for (child, id) in [(&mut plain, "plain"), (&mut anonymous, "anonymous")] {
+    for (child, id) in [
+        (&mut plain, "plain"),
+        (&mut anonymous, "anonymous"),
+        (&mut impostor, "a2"),
+    ] {
         let status = exit_within(
             child,
             Duration::from_secs(60),
             &dir.join(format!("{id}.log")),
         );
-        assert!(!status.success(), "{id} joined without a certificate");
+        assert!(!status.success(), "{id} joined without its certificate");
     }
     // a1's certificate putting `control` (only the learner may): nothing reaches a1.
     common::put_control_stop(&setup.run_id, &endpoint, &a1_config, &setup.config);
@@ -1185,24 +1189,15 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
     wait_for("a1 to train on", Duration::from_secs(120), || {
         steps_of("a1") >= before + 1000.0
     });
-    // The impostor is still trying (it has a certificate, so it joined the session), and
-    // nothing it put under a2's id arrived: no stats, no liveliness token, no chunk.
-    assert!(
-        impostor.try_wait().unwrap().is_none(),
-        "the impostor gave up"
-    );
+    // Nothing of the impostor's arrived under a2's id: no hello, no stats, no liveliness
+    // token, no chunk.
     let rows = metrics(run_dir);
     assert!(
         rows.iter().all(|(_, key, _)| !key.starts_with("actor/a2/")),
         "stats of the impostor reached the learner"
     );
     let text = log_text(log);
-    for never in [
-        "actor alive actor=a2",
-        "actor=a2 episode",
-        "actor=plain",
-        "actor=anonymous",
-    ] {
+    for never in ["actor=a2", "actor=plain", "actor=anonymous"] {
         assert!(
             !text.contains(never),
             "{never} in the learner's log:\n{text}"

@@ -139,7 +139,7 @@ pub enum ProtocolError {
         #[source]
         source: std::io::Error,
     },
-    /// The learner answered a bundle query with an error (e.g. it refused the actor's hello).
+    /// The learner answered a hello with an error (e.g. it refused the actor's shapes).
     #[error("learner refused: {0}")]
     Refused(String),
     /// Nothing arrived in time.

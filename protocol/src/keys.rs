@@ -3,7 +3,8 @@
 //! | key | message | who puts | who listens |
 //! |---|---|---|---|
 //! | `csr/<run>/episodes/<actor>` | [`EpisodeChunk`](crate::EpisodeChunk) | actor | learner |
-//! | `csr/<run>/bundle` | [`Bundle`](crate::Bundle) (put, and a queryable for the latest) | learner | actors |
+//! | `csr/<run>/bundle` | [`Bundle`](crate::Bundle) | learner | actors |
+//! | `csr/<run>/hello/<actor>` | [`Hello`](crate::Hello) as a query, answered with the latest bundle | actor | learner |
 //! | `csr/<run>/alive/actor/<actor>` | liveliness token | actor | learner |
 //! | `csr/<run>/stats/<actor>` | [`ActorStats`](crate::ActorStats) | actor | learner |
 //! | `csr/<run>/credit/<actor>` | [`Credit`](crate::Credit) | learner | actor |
@@ -80,9 +81,21 @@ impl Keys {
         format!("{}/run", self.prefix)
     }
 
-    /// `csr/<run>/bundle`: policy bundles (put on update, queryable for the latest).
+    /// `csr/<run>/bundle`: policy bundles (put on every update).
     pub fn bundle(&self) -> String {
         format!("{}/bundle", self.prefix)
+    }
+
+    /// `csr/<run>/hello/<actor>`: the actor's hello, a query the learner answers with the
+    /// latest bundle. On the actor's own key, so that access control holds an actor's hello
+    /// to its id as it holds its episodes.
+    pub fn hello(&self, actor_id: &str) -> Result<String, ProtocolError> {
+        self.per_actor("hello", actor_id)
+    }
+
+    /// `csr/<run>/hello/*`: every actor's hello (the learner's queryable).
+    pub fn hello_all(&self) -> String {
+        self.all("hello")
     }
 
     /// `csr/<run>/alive/actor/<actor>`: the actor's liveliness token.
@@ -154,6 +167,8 @@ mod tests {
         assert_eq!(keys.episodes("a0").unwrap(), "csr/run-1/episodes/a0");
         assert_eq!(keys.episodes_all(), "csr/run-1/episodes/*");
         assert_eq!(keys.bundle(), "csr/run-1/bundle");
+        assert_eq!(keys.hello("a0").unwrap(), "csr/run-1/hello/a0");
+        assert_eq!(keys.hello_all(), "csr/run-1/hello/*");
         assert_eq!(keys.alive("a0").unwrap(), "csr/run-1/alive/actor/a0");
         assert_eq!(keys.alive_all(), "csr/run-1/alive/actor/*");
         assert_eq!(keys.eval_result("a0").unwrap(), "csr/run-1/eval/result/a0");

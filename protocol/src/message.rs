@@ -42,7 +42,8 @@ pub trait WireMessage: Serialize + for<'de> Deserialize<'de> {
     fn validate(&self, shapes: &Shapes) -> Result<(), ProtocolError>;
 
     /// The actor id a per-actor message names, which must be the last chunk of the key it
-    /// arrives on (`episodes/<id>`, `stats/<id>`, `credit/<id>`, `eval/result/<id>`), so that
+    /// arrives on (`episodes/<id>`, `stats/<id>`, `credit/<id>`, `eval/result/<id>`,
+    /// `hello/<id>`), so that
     /// one peer cannot speak for another on its own key; `None` for run-wide messages.
     fn keyed_actor(&self) -> Option<&str> {
         None
@@ -126,8 +127,10 @@ fn check_floats<K: WireMessage>(
 }
 
 /// The first message of an actor: who it is and what shapes it was built for. Sent as the
-/// payload of the bundle query ([`crate::Node::fetch_latest_bundle`]); the learner refuses actors
-/// whose version or shapes differ from its own.
+/// payload of a query on the actor's own `hello/<id>` key
+/// ([`crate::Node::fetch_latest_bundle`]), which the learner answers with the latest bundle; it
+/// refuses actors whose version or shapes differ from its own, and a hello on another actor's
+/// key.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Hello {
     /// [`crate::PROTOCOL_VERSION`] of the sender (repeated from the header for the log).
@@ -147,6 +150,10 @@ pub struct Hello {
 
 impl WireMessage for Hello {
     const KIND: MessageKind = MessageKind::Hello;
+
+    fn keyed_actor(&self) -> Option<&str> {
+        Some(&self.actor_id)
+    }
 
     fn validate(&self, shapes: &Shapes) -> Result<(), ProtocolError> {
         if self.protocol_version != crate::PROTOCOL_VERSION {

@@ -228,8 +228,8 @@ impl Node {
         })
     }
 
-    /// Learner side: publishes bundles on `csr/<run>/bundle` and answers bundle queries with
-    /// the latest one.
+    /// Learner side: publishes bundles on `csr/<run>/bundle` and answers each actor's hello
+    /// (a query on `csr/<run>/hello/<id>`) with the latest one.
     pub async fn serve_bundles(&self) -> Result<BundleServer, ProtocolError> {
         let publisher = self.publisher::<Bundle>(self.keys.bundle()).await?;
         let latest: Arc<Mutex<Option<ZBytes>>> = Arc::default();
@@ -238,10 +238,10 @@ impl Node {
         let served = Arc::clone(&latest);
         let queryable = self
             .session
-            .declare_queryable(self.keys.bundle())
-            .callback(move |query| answer_bundle_query(&intake, &query, &served, &hello_tx))
+            .declare_queryable(self.keys.hello_all())
+            .callback(move |query| answer_hello(&intake, &query, &served, &hello_tx))
             .await
-            .map_err(ProtocolError::zenoh("declare bundle queryable"))?;
+            .map_err(ProtocolError::zenoh("declare the hello queryable"))?;
         Ok(BundleServer {
             publisher,
             latest,
@@ -250,7 +250,8 @@ impl Node {
         })
     }
 
-    /// Actor side: sends `hello` to the learner and returns the latest bundle, asking again
+    /// Actor side: sends `hello` to the learner (a query on the actor's own
+    /// `csr/<run>/hello/<id>`) and returns the latest bundle, asking again
     /// until one comes or `timeout` passes. Errors: [`ProtocolError::Refused`] when the learner
     /// refuses the hello (its message names the reason, e.g. a shape field), the bundle's own
     /// decoding/shape error, or [`ProtocolError::Timeout`].
@@ -260,6 +261,7 @@ impl Node {
         timeout: Duration,
     ) -> Result<Bundle, ProtocolError> {
         let payload = ZBytes::from(self.intake.codec.encode(hello)?);
+        let key = self.keys.hello(&hello.actor_id)?;
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -271,7 +273,7 @@ impl Node {
             }
             let replies = self
                 .session
-                .get(self.keys.bundle())
+                .get(key.as_str())
                 .payload(payload.clone())
                 .timeout(left.min(Duration::from_secs(1)))
                 .await
@@ -316,10 +318,10 @@ impl Node {
     }
 }
 
-/// Answers one bundle query: checks the [`Hello`] it carries, passes it on to the learner,
-/// and replies with the latest bundle (no reply while there is none yet: the actor asks
-/// again).
-fn answer_bundle_query(
+/// Answers one hello query: checks the [`Hello`] it carries (its actor id must be the key's
+/// last chunk), passes it on to the learner, and replies with the latest bundle (no reply
+/// while there is none yet: the actor asks again).
+fn answer_hello(
     intake: &Intake,
     query: &Query,
     latest: &Mutex<Option<ZBytes>>,
@@ -339,7 +341,7 @@ fn answer_bundle_query(
         Err(err) => query.reply_err(err.to_string()).wait(),
     };
     if let Err(err) = answer {
-        tracing::warn!(key = %query.key_expr(), %err, "cannot answer bundle query");
+        tracing::warn!(key = %query.key_expr(), %err, "cannot answer a hello");
     }
 }
 
@@ -467,7 +469,7 @@ impl BundleServer {
         Ok(len)
     }
 
-    /// The next valid [`Hello`] received with a bundle query, if any is waiting. An actor
+    /// The next valid [`Hello`] received, if any is waiting. An actor
     /// that retries its query sends its hello again: deduplicate by `(actor_id, instance)`.
     pub fn try_hello(&mut self) -> Option<Hello> {
         self.hellos.try_recv().ok()

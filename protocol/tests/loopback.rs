@@ -175,6 +175,46 @@ async fn the_learner_refuses_an_actor_with_other_shapes() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hello_on_another_actors_key_is_refused() {
+    let net = Net::new("spoof");
+    let learner = net.learner().await;
+    let actor = net.actor(antmaze_shapes()).await;
+    let mut server = learner.serve_bundles().await.unwrap();
+    server
+        .publish(&sample_bundle(learner.shapes()))
+        .await
+        .unwrap();
+    // a2's hello on a1's key: the learner refuses it and hears of no hello at all.
+    let payload = actor.codec().encode(&hello(&actor, "a2")).unwrap();
+    let key = actor.keys().hello("a1").unwrap();
+    let deadline = Instant::now() + WAIT;
+    let refusal = loop {
+        let replies = actor
+            .session()
+            .get(key.as_str())
+            .payload(payload.clone())
+            .timeout(Duration::from_secs(1))
+            .await
+            .unwrap();
+        if let Ok(reply) = replies.recv_async().await {
+            break reply.into_result().unwrap_err();
+        }
+        assert!(Instant::now() < deadline, "no learner answered");
+    };
+    let reason = refusal.payload().try_to_string().unwrap().into_owned();
+    assert!(reason.contains("a2") && reason.contains(&key), "{reason}");
+    assert_eq!(learner.rejections().count(RejectReason::WrongSender), 1);
+    assert!(server.try_hello().is_none());
+    // Its own key is answered.
+    let bundle = actor
+        .fetch_latest_bundle(&hello(&actor, "a2"), WAIT)
+        .await
+        .unwrap();
+    assert_eq!(bundle.version, sample_bundle(learner.shapes()).version);
+    assert_eq!(server.try_hello().unwrap().actor_id, "a2");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fetching_without_a_learner_times_out() {
     let net = Net::new("alone");
     let _learner = net.learner().await;
