@@ -103,14 +103,15 @@ fn subgoals_of_a_short_run_draw_a_panel_per_snapshot_and_refuse_a_missing_step()
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    // One snapshot per checkpoint: two periodic ones and the final one (which may share the
-    // second's step).
+    // One snapshot per checkpoint: the new run's at step 0, two periodic ones and the final
+    // one (which may share the second's step).
     let mut steps: Vec<String> = std::fs::read_dir(run.join("snapshots"))
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     steps.sort();
-    assert!((2..=3).contains(&steps.len()), "{steps:?}");
+    assert!((3..=4).contains(&steps.len()), "{steps:?}");
+    assert_eq!(steps[0], "000000000");
     let plot = |args: &[&str]| {
         let out = dir.join(format!("subgoals-{}.png", args.len()));
         let output = Command::new(CSR)
@@ -142,7 +143,7 @@ fn subgoals_of_a_short_run_draw_a_panel_per_snapshot_and_refuse_a_missing_step()
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
         stderr.contains("no snapshot at step 1234")
-            && stderr.contains(steps[0].trim_start_matches('0')),
+            && stderr.contains(steps[1].trim_start_matches('0')),
         "{stderr}"
     );
 }

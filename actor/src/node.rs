@@ -195,8 +195,10 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     );
                 }
                 Some(true) if learner_lost => {
-                    // A learner is back (restarted, resumed, or out of a pause): hello again,
-                    // as a new instance, and start over on its credit.
+                    // A learner is back (restarted, resumed, or out of a pause or a cut):
+                    // hello again, as a new instance, and start over on its credit. Even the
+                    // same learner cannot go on with the old instance's count: what was in
+                    // flight when the link went is lost, and its credit follows what arrived.
                     learner_lost = false;
                     hello.instance = rand::rng().random();
                     let bundle =

@@ -44,6 +44,14 @@ const EPISODE_QUEUE: usize = 8192;
 /// credits, evaluations and checkpoints get theirs: a busy intake answers in batches.
 const CHUNKS_PER_TURN: usize = 64;
 
+/// How long an actor's liveliness token may be gone before the learner lets the actor go. A
+/// router can withdraw and redeclare every token it forwards within milliseconds when another
+/// client joins (seen in `tests/compose.rs` through `csr router`: all actors "left" and were
+/// "back" 7 ms later, and a chunk in between was refused); a token back within this grace is
+/// such a flicker, and nothing of the actor's is dropped. A dead actor is let go this much
+/// later than its token goes (zenoh's lease is 10 s), a restarted one says hello at once.
+const TOKEN_GRACE: Duration = Duration::from_secs(2);
+
 /// How long an evaluation may wait for its results before it is recorded as it stands.
 const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -150,6 +158,9 @@ struct Learner<'a> {
     limits: Limits,
     recent_successes: RollingMean,
     actors: HashMap<String, KnownActor>,
+    /// Known actors whose liveliness token has gone, since when: let go after [`TOKEN_GRACE`]
+    /// unless it comes back.
+    leaving: HashMap<String, Instant>,
     /// Actors whose liveliness token went away, kept in case the same instance comes back
     /// (a pause or a network cut longer than the lease).
     departed: HashMap<String, KnownActor>,
@@ -286,12 +297,21 @@ impl<'a> Learner<'a> {
             limits,
             recent_successes: RollingMean::new(SUCCESS_WINDOW),
             actors: HashMap::new(),
+            leaving: HashMap::new(),
             departed: HashMap::new(),
             pending_eval: None,
             next_eval: next_multiple(steps, config.learner.eval_every_steps),
             eval_ids: 0,
             last_eval_success_rate: None,
-            next_checkpoint: next_multiple(steps, config.learner.checkpoint_every_steps),
+            // A new run checkpoints at once, so that its folder never holds a run without a
+            // checkpoint: a learner that crashes before its first periodic one and is started
+            // again with `--resume-existing` (compose's restart policy) goes on from step 0
+            // instead of finding a run it cannot resume.
+            next_checkpoint: if options.resume {
+                next_multiple(steps, config.learner.checkpoint_every_steps)
+            } else {
+                0
+            },
             last_checkpoint: (Instant::now(), steps),
             checkpoints: checkpoint::Writer::new(
                 &options.run_dir,
@@ -308,16 +328,31 @@ impl<'a> Learner<'a> {
         })
     }
 
-    /// Actors that asked for the bundle (their hello rides on the query); a new instance of a
-    /// known id is a restart: its old partial episode is dropped.
+    /// Actors that said hello (a query on their own `hello/<id>` key, answered with the
+    /// bundle); a new instance of a known id is a restart: its old partial episode is dropped.
     fn admit_actors(&mut self) {
         while let Some(hello) = self.channels.bundles.try_hello() {
-            // A hello is a new start: whatever a departed instance of this id had is gone.
-            self.departed.remove(&hello.actor_id);
-            let known = self
-                .actors
-                .entry(hello.actor_id.clone())
-                .or_insert_with(|| KnownActor::new(hello.instance));
+            // A hello from a departed instance brings it back where it was (it lost this
+            // learner for longer than the lease, and found it again); from any other, it is a
+            // new start: whatever a departed instance of this id had is gone.
+            let departed = self.departed.remove(&hello.actor_id);
+            self.leaving.remove(&hello.actor_id);
+            let known =
+                self.actors
+                    .entry(hello.actor_id.clone())
+                    .or_insert_with(|| match departed {
+                        Some(actor) if actor.instance == hello.instance => {
+                            tracing::info!(actor = %hello.actor_id, "actor back");
+                            actor
+                        }
+                        _ => {
+                            tracing::info!(
+                                actor = %hello.actor_id, host = %hello.host, pid = hello.pid,
+                                "actor said hello"
+                            );
+                            KnownActor::new(hello.instance)
+                        }
+                    });
             if known.instance != hello.instance {
                 tracing::info!(actor = %hello.actor_id, "actor restarted");
                 *known = KnownActor::new(hello.instance);
@@ -327,8 +362,9 @@ impl<'a> Learner<'a> {
         }
     }
 
-    /// Liveliness: an actor that leaves loses its partial episode, its credit and its place in
-    /// a pending evaluation; the others go on.
+    /// Liveliness: an actor whose token has been gone for [`TOKEN_GRACE`] is let go: it loses
+    /// its partial episode, its credit and its place in a pending evaluation; the others go
+    /// on. A token back within the grace changes nothing.
     fn follow_presence(&mut self) -> Result<(), LearnerError> {
         let alive = &self.channels.alive;
         while let Some(change) = self.runtime.block_on(async {
@@ -337,30 +373,51 @@ impl<'a> Learner<'a> {
                 .ok()
         }) {
             match change? {
-                Presence::Joined(id) => match self.departed.remove(&id) {
-                    // Back after a pause longer than zenoh's lease: the same instance, so
-                    // its credit and chunk order go on where they were.
-                    Some(actor) => {
+                Presence::Joined(id) => {
+                    if self.leaving.remove(&id).is_some() {
+                        tracing::info!(actor = %id, "actor's liveliness token flickered (gone and back within the grace)");
+                    } else if let Some(actor) = self.departed.remove(&id) {
+                        // Back after a pause longer than zenoh's lease: the same instance, so
+                        // its credit and chunk order go on where they were.
                         tracing::info!(actor = %id, "actor back");
                         self.actors.insert(id, actor);
                         self.credits_due = true;
+                    } else {
+                        tracing::info!(actor = %id, "actor alive");
                     }
-                    None => tracing::info!(actor = %id, "actor alive"),
-                },
+                }
                 Presence::Left(id) => {
-                    tracing::warn!(actor = %id, "actor left");
-                    self.dropped_steps += self.assembler.forget(&id) as u64;
-                    if let Some(actor) = self.actors.remove(&id) {
-                        self.departed.insert(id.clone(), actor);
-                    }
-                    self.channels.credits.remove(&id);
-                    if let Some(eval) = self.pending_eval.as_mut() {
-                        eval.waiting.remove(&id);
+                    if self.actors.contains_key(&id) {
+                        self.leaving.entry(id).or_insert_with(Instant::now);
                     }
                 }
             }
         }
+        let gone: Vec<String> = self
+            .leaving
+            .iter()
+            .filter(|(_, since)| since.elapsed() >= TOKEN_GRACE)
+            .map(|(id, _)| id.clone())
+            .collect();
+        for id in gone {
+            self.leaving.remove(&id);
+            self.let_go(&id);
+        }
         Ok(())
+    }
+
+    /// An actor whose token is gone for good: its partial episode is dropped, its credit and
+    /// its place in a pending evaluation go, and its state is kept in case it comes back.
+    fn let_go(&mut self, id: &str) {
+        tracing::warn!(actor = %id, "actor left");
+        self.dropped_steps += self.assembler.forget(id) as u64;
+        if let Some(actor) = self.actors.remove(id) {
+            self.departed.insert(id.to_owned(), actor);
+        }
+        self.channels.credits.remove(id);
+        if let Some(eval) = self.pending_eval.as_mut() {
+            eval.waiting.remove(id);
+        }
     }
 
     /// Waits a little for the next chunk, then takes what else is queued, up to

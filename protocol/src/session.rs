@@ -25,22 +25,36 @@ pub struct RunAddress {
 impl RunAddress {
     /// The run's keys and a session configured by [`session_config`](Self::session_config).
     pub async fn open(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
-        self.open_with(BLOCK_BEFORE_CLOSE_MICROS).await
+        self.open_with(Self::session_config).await
     }
 
-    /// [`open`](Self::open) for the learner: the same layers, with the learner's default
-    /// for blocked publishers ([`LEARNER_BLOCK_BEFORE_CLOSE_MICROS`]) where the file sets none.
+    /// [`open`](Self::open) for the learner, configured by
+    /// [`learner_config`](Self::learner_config).
     pub async fn open_learner(&self) -> Result<(zenoh::Session, Keys), ProtocolError> {
-        self.open_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS).await
+        self.open_with(Self::learner_config).await
     }
 
     async fn open_with(
         &self,
-        block_before_close: u64,
+        config: impl FnOnce(&Self) -> Result<Config, ProtocolError>,
     ) -> Result<(zenoh::Session, Keys), ProtocolError> {
         let keys = Keys::new(&self.run_id)?;
-        let session = open(self.config_with(block_before_close)?).await?;
+        let session = open(config(self)?).await?;
         Ok((session, keys))
+    }
+
+    /// The learner's configuration: [`session_config`](Self::session_config)'s layers, with
+    /// the learner's patience for blocked links ([`LEARNER_BLOCK_BEFORE_CLOSE_MICROS`]) where
+    /// the file sets none, unless the learner is a client (of a router): its one link then
+    /// carries every actor, and closing it would drop them all, so it keeps the patience of
+    /// other processes ([`BLOCK_BEFORE_CLOSE_MICROS`]); the router gives up on a cut actor's
+    /// link instead ([`router_config`]).
+    pub fn learner_config(&self) -> Result<Config, ProtocolError> {
+        let config = self.config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS)?;
+        if config.get_json("mode").unwrap_or_default() == CLIENT_MODE {
+            return self.config_with(BLOCK_BEFORE_CLOSE_MICROS);
+        }
+        Ok(config)
     }
 
     /// The session's configuration, in three layers, each over the one before:
@@ -127,6 +141,8 @@ pub fn router_config(
 const PEER_MODE: &str = "\"peer\"";
 /// The mode of `csr router` (json5).
 const ROUTER_MODE: &str = "\"router\"";
+/// The mode of a process whose one link goes to a router (json5).
+const CLIENT_MODE: &str = "\"client\"";
 
 /// The keys [`peer_config`] sets, with their values (json5), before any file or flag: `mode`
 /// and the blocked-link patience as given. No
@@ -305,6 +321,25 @@ mod tests {
         );
         let learner = set.config_with(LEARNER_BLOCK_BEFORE_CLOSE_MICROS).unwrap();
         assert_eq!(learner.get_json(KEY).unwrap(), "7", "the file wins");
+        assert_eq!(set.learner_config().unwrap().get_json(KEY).unwrap(), "7");
+        assert_eq!(
+            plain.learner_config().unwrap().get_json(KEY).unwrap(),
+            LEARNER_BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        // A client of a router: its one link carries every actor, so it is as patient as
+        // other processes, unless its file says otherwise.
+        let (client, _) = address("{ mode: \"client\" }");
+        assert_eq!(
+            client.learner_config().unwrap().get_json(KEY).unwrap(),
+            BLOCK_BEFORE_CLOSE_MICROS.to_string()
+        );
+        let (client_set, _) = address(
+            "{ mode: \"client\", transport: { link: { tx: { queue: { congestion_control: { block: { wait_before_close: 9 } } } } } } }",
+        );
+        assert_eq!(
+            client_set.learner_config().unwrap().get_json(KEY).unwrap(),
+            "9"
+        );
     }
 
     fn address(file: &str) -> (RunAddress, PathBuf) {
