@@ -133,8 +133,10 @@ access_control() {
   echo "        messages: [\"put\", \"delete\", \"declare_subscriber\", \"query\", \"declare_queryable\", \"reply\", \"liveliness_token\", \"declare_liveliness_subscriber\", \"liveliness_query\"],"
   echo "        key_exprs: [\"csr/**\"] },"
   echo "      { id: \"actor-reads\", permission: \"allow\", flows: [\"ingress\"],"
-  echo "        messages: [\"declare_subscriber\", \"query\"],"
-  echo "        key_exprs: [\"csr/$run/run\", \"csr/$run/bundle\", \"csr/$run/control\", \"csr/$run/eval/request\"] },"
+  echo "        messages: [\"declare_subscriber\"],"
+  echo "        key_exprs: [\"csr/$run/bundle\", \"csr/$run/control\", \"csr/$run/eval/request\"] },"
+  echo "      { id: \"actor-asks-run\", permission: \"allow\", flows: [\"ingress\"],"
+  echo "        messages: [\"query\"], key_exprs: [\"csr/$run/run\"] },"
   echo "      { id: \"actor-watches-learner\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"declare_liveliness_subscriber\", \"liveliness_query\"],"
   echo "        key_exprs: [\"csr/$run/alive/learner\"] },"
@@ -148,7 +150,7 @@ access_control() {
   echo "    policies: ["
   echo "      { rules: [\"to-peers\", \"operator\"], subjects: [\"operator\"] },"
   for id in "${ids[@]}" $group; do
-    echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-watches-learner\", \"own-$id\", \"hello-$id\"], subjects: [\"$id\"] },"
+    echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-asks-run\", \"actor-watches-learner\", \"own-$id\", \"hello-$id\"], subjects: [\"$id\"] },"
   done
   echo "    ],"
   echo "  },"

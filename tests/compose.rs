@@ -179,12 +179,13 @@ fn compose_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_cr
     deployment(&DIRECT);
 }
 
-/// Not in CI yet: in three runs after the router fixes of `README.md` ("The router topology in
+/// Not in CI yet: in five runs after the router fixes of `README.md` ("The router topology in
 /// compose"), one failed when the learner, a client of the router, aborted in zenoh (`memory
-/// allocation of 93911626532136 bytes failed`) right after the actors joined. Run it with
+/// allocation of 93911626532136 bytes failed`) right after the actors joined, and one when the
+/// cut actor never found the learner again (zenoh issue #1876). Run it with
 /// `cargo test --release --test compose -- --ignored`.
 #[test]
-#[ignore = "zenoh aborted the learner behind the router in 1 of 3 runs (README)"]
+#[ignore = "2 of 5 runs failed in zenoh behind the router (README)"]
 fn compose_through_a_router_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
  {
     deployment(&THROUGH_A_ROUTER);
@@ -361,7 +362,8 @@ fn deployment(topology: &Topology) {
         "docker inspect",
     );
     let actor_pid = String::from_utf8_lossy(&inspect.stdout).trim().to_string();
-    let before_kill = project.logs("learner").len();
+    let killed_id = actor_id(&project, &container);
+    let before_kill = project.logs("learner").lines().count();
     run_ok(Command::new("kill").args(["-9", &actor_pid]), "kill -9");
     // The container keeps its host name, so the actor comes back under the same id as a new
     // instance: "actor restarted" if its hello comes within the learner's 2 s grace for a
@@ -372,11 +374,18 @@ fn deployment(topology: &Topology) {
         &project,
         || {
             let log = project.logs("learner");
-            let after = log.get(before_kill..).unwrap_or_default();
-            after.contains("actor restarted")
-                || after
-                    .split_once("actor left")
-                    .is_some_and(|(_, later)| later.contains("actor said hello"))
+            let mine: Vec<&str> = log
+                .lines()
+                .skip(before_kill)
+                .filter(|line| {
+                    line.ends_with(&format!("actor={killed_id}"))
+                        || line.contains(&format!("actor={killed_id} "))
+                })
+                .collect();
+            let said = |what: &str| mine.iter().position(|line| line.contains(what));
+            said("actor restarted").is_some()
+                || said("actor left")
+                    .is_some_and(|left| said("actor said hello").is_some_and(|hello| hello > left))
         },
     );
     // The other actor cut off the network for 20 s. The learner trains on with the first
@@ -388,7 +397,7 @@ fn deployment(topology: &Topology) {
     // a chunk that does not come after the last one taken).
     let cut = format!("{}_actor_2", project.name);
     let network = project.network();
-    let cut_id = format!("actor-{}-1", project.inspect(&cut, "{{.Config.Hostname}}"));
+    let cut_id = actor_id(&project, &cut);
     let cut_steps = || actor_steps(&copied_metrics(&learner, &dir), &cut_id);
     let steps_before_cut = cut_steps();
     let progress_before = project.logs("learner").matches("progress: ").count();
@@ -452,7 +461,7 @@ fn deployment(topology: &Topology) {
     let seen = |what: &str| log.matches(what).count();
     eprintln!(
         "{entry}: tokens flickered {}, actors left {}, restarted {}, chunks refused {}",
-        seen("token flickered"),
+        seen("token back within the grace"),
         seen("actor left"),
         seen("actor restarted"),
         seen("refused an episode chunk"),
@@ -494,6 +503,14 @@ fn deployment(topology: &Topology) {
     drop(project);
     let _ = Command::new("docker").args(["rmi", &image]).output();
     let _ = std::fs::remove_dir_all(Path::new(&dir));
+}
+
+/// The actor id of a compose actor container: `actor-<its host name>-1`.
+fn actor_id(project: &Project, container: &str) -> String {
+    format!(
+        "actor-{}-1",
+        project.inspect(container, "{{.Config.Hostname}}")
+    )
 }
 
 /// The last `actor/<id>/env_steps` of a `metrics.csv` (0 before the first).

@@ -131,6 +131,17 @@ impl LearnerSetup {
         }
     }
 
+    /// A Rust client of this setup's learner (a peer session connected to it), for tests that
+    /// speak the protocol by hand.
+    async fn client(&self, shapes: &csr_protocol::Shapes) -> csr_protocol::Node {
+        use csr_protocol::{Codec, Keys, Node, open, peer_config};
+        let session = open(peer_config(&[], std::slice::from_ref(&self.endpoint)).unwrap())
+            .await
+            .unwrap();
+        let keys = Keys::new(&self.run_id).unwrap();
+        Node::new(session, keys, Codec::default(), shapes.clone())
+    }
+
     /// `csr actor --id id` joining this setup's learner, logging to `<id>.log`.
     fn spawn_actor(&self, id: &str) -> Reaped {
         spawn(
@@ -502,6 +513,18 @@ fn intake_counters(run_dir: &Path) -> (f64, f64) {
     (last("transport/rejected_messages"), last("replay/low_size"))
 }
 
+/// Steps of [`test_episode`].
+const TEST_EPISODE_STEPS: usize = 50;
+
+/// A whole episode of `TEST_EPISODE_STEPS` steps from `actor`, with id `id`.
+fn test_episode(shapes: &csr_protocol::Shapes, actor: &str, id: u64) -> csr_protocol::EpisodeChunk {
+    csr_protocol::EpisodeChunk {
+        actor_id: actor.into(),
+        episode_id: id,
+        ..csr_protocol::bench::sample_chunk(shapes, TEST_EPISODE_STEPS)
+    }
+}
+
 /// The hello of the Rust test client `tester`, instance `instance`.
 fn tester_hello(shapes: &csr_protocol::Shapes, instance: u64) -> csr_protocol::Hello {
     csr_protocol::Hello {
@@ -515,14 +538,52 @@ fn tester_hello(shapes: &csr_protocol::Shapes, instance: u64) -> csr_protocol::H
 }
 
 #[test]
+fn an_actor_without_a_liveliness_token_is_let_go_after_the_grace() {
+    use csr_protocol::EpisodeChunk;
+
+    let setup = LearnerSetup::new("tokenless");
+    let config = csr_config::Config::load(&setup.config).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    let _learner = setup.spawn_learner(&[]);
+    const STEPS: usize = TEST_EPISODE_STEPS;
+    let episode = |id: u64| test_episode(&shapes, "tester", id);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let node = setup.client(&shapes).await;
+        let keys = node.keys().clone();
+        let mine = node
+            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
+            .await
+            .unwrap();
+        // A hello and no liveliness token: an episode at once is taken, within the grace.
+        node.fetch_latest_bundle(&tester_hello(&shapes, 1), Duration::from_secs(60))
+            .await
+            .unwrap();
+        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        mine.put(&episode(0)).await.unwrap();
+        wait_for("the first episode", Duration::from_secs(30), || {
+            intake_counters(&setup.run_dir) == (0.0, STEPS as f64)
+        });
+        // After the grace the learner lets it go, and refuses what it sends then.
+        wait_for("the learner to let it go", Duration::from_secs(30), || {
+            log_text(&setup.log).contains("actor left actor=tester")
+        });
+        mine.put(&episode(1)).await.unwrap();
+        wait_for(
+            "the second episode refused",
+            Duration::from_secs(30),
+            || intake_counters(&setup.run_dir) == (1.0, STEPS as f64),
+        );
+    });
+}
+
+#[test]
 fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
-    use csr_protocol::bench::sample_chunk;
-    use csr_protocol::{ActorStats, Codec, EpisodeChunk, Keys, Node, open, peer_config};
+    use csr_protocol::{ActorStats, Codec, EpisodeChunk};
 
     let setup = LearnerSetup::new("intake");
     let LearnerSetup {
         run_dir,
-        endpoint,
         run_id,
         log,
         ..
@@ -530,19 +591,15 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     let config = csr_config::Config::load(&setup.config).unwrap();
     let shapes = csr_learner::run_shapes(&config).unwrap();
     let mut learner = setup.spawn_learner(&[]);
-    const STEPS: usize = 50;
-    let episode = |actor: &str, id: u64| EpisodeChunk {
-        actor_id: actor.into(),
-        episode_id: id,
-        ..sample_chunk(&shapes, STEPS)
-    };
+    const STEPS: usize = TEST_EPISODE_STEPS;
+    let episode = |actor: &str, id: u64| test_episode(&shapes, actor, id);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let session = open(peer_config(&[], std::slice::from_ref(endpoint)).unwrap())
-            .await
-            .unwrap();
-        let keys = Keys::new(run_id).unwrap();
-        let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
+        let node = setup.client(&shapes).await;
+        let keys = node.keys().clone();
+        // Its liveliness token first, as `csr actor` does: the learner lets an actor without
+        // one go after its grace.
+        let _alive = node.declare_alive("tester").await.unwrap();
         let hello = tester_hello(&shapes, 1);
         node.fetch_latest_bundle(&hello, Duration::from_secs(60))
             .await
@@ -650,7 +707,7 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
 #[test]
 fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_received() {
     use csr_protocol::bench::sample_chunk;
-    use csr_protocol::{Codec, Credit, EpisodeChunk, Keys, Node, open, peer_config};
+    use csr_protocol::{Credit, EpisodeChunk};
 
     let setup = LearnerSetup::new("window");
     let config = csr_config::Config::load(&setup.config).unwrap();
@@ -661,11 +718,9 @@ fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_receive
     const STEPS: usize = 50;
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let session = open(peer_config(&[], std::slice::from_ref(&setup.endpoint)).unwrap())
-            .await
-            .unwrap();
-        let keys = Keys::new(&setup.run_id).unwrap();
-        let node = Node::new(session, keys.clone(), Codec::default(), shapes.clone());
+        let node = setup.client(&shapes).await;
+        let keys = node.keys().clone();
+        let _alive = node.declare_alive("tester").await.unwrap();
         let hello = tester_hello(&shapes, 7);
         let credit = node
             .subscribe_latest::<Credit>(keys.credit("tester").unwrap())

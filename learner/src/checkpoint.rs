@@ -11,8 +11,8 @@
 //! no `checkpoint/` (a crash between the two renames) takes `checkpoint.previous/`.
 //!
 //! The learner serialises a checkpoint on its update thread ([`Contents::of`]) and writes it on
-//! another ([`Writer`]). With `learner.keep_network_snapshots` each periodic checkpoint's config
-//! and networks (a few MB, no training state) are also kept in `snapshots/<env steps>/`, for
+//! another ([`Writer`]). With `learner.keep_network_snapshots` each checkpoint's config (the
+//! new run's at step 0, the periodic ones, the final one) and networks (a few MB, no training state) are also kept in `snapshots/<env steps>/`, for
 //! `csr eval` and `csr plot subgoals` over the course of a run.
 
 use std::collections::BTreeMap;

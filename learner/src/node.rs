@@ -158,11 +158,16 @@ struct Learner<'a> {
     limits: Limits,
     recent_successes: RollingMean,
     actors: HashMap<String, KnownActor>,
+    /// The actor ids whose liveliness token is there.
+    tokens: HashSet<String>,
     /// Known actors whose liveliness token has gone, since when: let go after [`TOKEN_GRACE`]
     /// unless it comes back.
     leaving: HashMap<String, Instant>,
-    /// Actors whose liveliness token went away, kept in case the same instance comes back
-    /// (a pause or a network cut longer than the lease).
+    /// Actors that said hello while their token was not there, since when: let go after
+    /// [`TOKEN_GRACE`] unless it comes (usually it follows the hello within milliseconds).
+    awaiting_token: HashMap<String, Instant>,
+    /// Actors let go, kept in case the same instance comes back (its token returns after a
+    /// pause or a network cut that outlasted zenoh's lease on this side only).
     departed: HashMap<String, KnownActor>,
     pending_eval: Option<PendingEval>,
     next_eval: u64,
@@ -297,7 +302,9 @@ impl<'a> Learner<'a> {
             limits,
             recent_successes: RollingMean::new(SUCCESS_WINDOW),
             actors: HashMap::new(),
+            tokens: HashSet::new(),
             leaving: HashMap::new(),
+            awaiting_token: HashMap::new(),
             departed: HashMap::new(),
             pending_eval: None,
             next_eval: next_multiple(steps, config.learner.eval_every_steps),
@@ -329,34 +336,31 @@ impl<'a> Learner<'a> {
     }
 
     /// Actors that said hello (a query on their own `hello/<id>` key, answered with the
-    /// bundle); a new instance of a known id is a restart: its old partial episode is dropped.
+    /// bundle); a new instance of a known id is a restart: its old partial episode is dropped,
+    /// and so is its place in a pending evaluation (the new instance never saw the request).
+    /// An actor whose liveliness token is not there is let go after [`TOKEN_GRACE`] unless
+    /// the token comes.
     fn admit_actors(&mut self) {
         while let Some(hello) = self.channels.bundles.try_hello() {
-            // A hello from a departed instance brings it back where it was (it lost this
-            // learner for longer than the lease, and found it again); from any other, it is a
-            // new start: whatever a departed instance of this id had is gone.
-            let departed = self.departed.remove(&hello.actor_id);
-            self.leaving.remove(&hello.actor_id);
-            let known =
-                self.actors
-                    .entry(hello.actor_id.clone())
-                    .or_insert_with(|| match departed {
-                        Some(actor) if actor.instance == hello.instance => {
-                            tracing::info!(actor = %hello.actor_id, "actor back");
-                            actor
-                        }
-                        _ => {
-                            tracing::info!(
-                                actor = %hello.actor_id, host = %hello.host, pid = hello.pid,
-                                "actor said hello"
-                            );
-                            KnownActor::new(hello.instance)
-                        }
-                    });
+            let id = &hello.actor_id;
+            // A hello is a new start: whatever a departed instance of this id had is gone.
+            self.departed.remove(id);
+            let known = self.actors.entry(id.clone()).or_insert_with(|| {
+                tracing::info!(actor = %id, host = %hello.host, pid = hello.pid, "actor said hello");
+                KnownActor::new(hello.instance)
+            });
             if known.instance != hello.instance {
-                tracing::info!(actor = %hello.actor_id, "actor restarted");
+                tracing::info!(actor = %id, "actor restarted");
                 *known = KnownActor::new(hello.instance);
-                self.dropped_steps += self.assembler.forget(&hello.actor_id) as u64;
+                self.dropped_steps += self.assembler.forget(id) as u64;
+                if let Some(eval) = self.pending_eval.as_mut() {
+                    eval.waiting.remove(id);
+                }
+            }
+            if !self.tokens.contains(id) && !self.leaving.contains_key(id) {
+                self.awaiting_token
+                    .entry(id.clone())
+                    .or_insert_with(Instant::now);
             }
             self.credits_due = true;
         }
@@ -374,8 +378,10 @@ impl<'a> Learner<'a> {
         }) {
             match change? {
                 Presence::Joined(id) => {
+                    self.tokens.insert(id.clone());
+                    self.awaiting_token.remove(&id);
                     if self.leaving.remove(&id).is_some() {
-                        tracing::info!(actor = %id, "actor's liveliness token flickered (gone and back within the grace)");
+                        tracing::info!(actor = %id, "actor's liveliness token back within the grace");
                     } else if let Some(actor) = self.departed.remove(&id) {
                         // Back after a pause longer than zenoh's lease: the same instance, so
                         // its credit and chunk order go on where they were.
@@ -387,20 +393,21 @@ impl<'a> Learner<'a> {
                     }
                 }
                 Presence::Left(id) => {
+                    self.tokens.remove(&id);
                     if self.actors.contains_key(&id) {
                         self.leaving.entry(id).or_insert_with(Instant::now);
                     }
                 }
             }
         }
-        let gone: Vec<String> = self
-            .leaving
-            .iter()
+        let gone: Vec<String> = (self.leaving.iter())
+            .chain(&self.awaiting_token)
             .filter(|(_, since)| since.elapsed() >= TOKEN_GRACE)
             .map(|(id, _)| id.clone())
             .collect();
         for id in gone {
             self.leaving.remove(&id);
+            self.awaiting_token.remove(&id);
             self.let_go(&id);
         }
         Ok(())

@@ -197,7 +197,11 @@ async fn a_hello_on_another_actors_key_is_refused() {
             .await
             .unwrap();
         if let Ok(reply) = replies.recv_async().await {
-            break reply.into_result().unwrap_err();
+            let refusal = reply.into_result().unwrap_err();
+            // zenoh's own answer to a query whose second passed: ask again.
+            if refusal.payload().try_to_string().unwrap() != "Timeout" {
+                break refusal;
+            }
         }
         assert!(Instant::now() < deadline, "no learner answered");
     };

@@ -28,7 +28,7 @@ pub struct SubgoalsArgs {
     /// one panel each, in this order, all of one maze task.
     #[arg(required = true, value_name = "RUN_OR_CHECKPOINT")]
     runs: Vec<PathBuf>,
-    /// Panels from each run's network snapshots (`snapshots/`, one per periodic checkpoint)
+    /// Panels from each run's network snapshots (`snapshots/`, one per checkpoint, from step 0)
     /// at these env steps, or `all` of them, instead of its latest checkpoint.
     #[arg(long, value_delimiter = ',', value_name = "STEPS|all")]
     checkpoints: Vec<String>,
