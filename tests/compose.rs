@@ -179,6 +179,34 @@ fn compose_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_cr
     deployment(&DIRECT);
 }
 
+#[test]
+fn both_compose_files_are_valid_compose_files() {
+    if !docker_available() {
+        eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
+        return;
+    }
+    for topology in [&DIRECT, &THROUGH_A_ROUTER] {
+        let file = repo().join("deploy").join(topology.file);
+        let out = run_ok(
+            Command::new("docker-compose")
+                .arg("-f")
+                .arg(&file)
+                .args(["config", "--services"]),
+            "docker-compose config",
+        );
+        let mut services: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(str::to_owned)
+            .collect();
+        services.sort();
+        let expected: &[&str] = match topology.entry {
+            "router" => &["actor", "learner", "router"],
+            _ => &["actor", "learner"],
+        };
+        assert_eq!(services, expected, "{}", file.display());
+    }
+}
+
 /// Not in CI yet: in five runs after the router fixes of `README.md` ("The router topology in
 /// compose"), one failed when the learner, a client of the router, aborted in zenoh (`memory
 /// allocation of 93911626532136 bytes failed`) right after the actors joined, and one when the
