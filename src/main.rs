@@ -79,7 +79,21 @@ impl From<anyhow::Error> for CliError {
     }
 }
 
+/// Zenoh's runtime parameters where `ZENOH_RUNTIME` is unset: eight workers for the tasks that
+/// read links (zenoh's default is two). Zenoh forwards on those tasks (a router always, a peer
+/// between the peers it links), and one that forwards to a link nobody reads (an actor cut off
+/// the network) blocks until the link is closed, while the task that closes it runs there
+/// too: with two, `tests/compose.rs` saw a cut actor's link never closed and the actor never
+/// find the learner again, in the router and in the learner (zenoh issue #1876, "Blocking push
+/// can block the router indefinitely", open for zenoh 1.10). More workers make it rarer.
+const ZENOH_RUNTIME_DEFAULT: &str = "(rx: (worker_threads: 8))";
+
 fn main() -> ExitCode {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // SAFETY: no other thread runs yet, and zenoh reads the variable when its first
+        // runtime starts. Child processes (`csr train`'s learner and actors) inherit it.
+        unsafe { std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME_DEFAULT) };
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG_FILTER));
     tracing_subscriber::registry()

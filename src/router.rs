@@ -21,22 +21,8 @@ pub struct RouterArgs {
     endpoints: ServeArgs,
 }
 
-/// Zenoh's runtime parameters for the router where `ZENOH_RUNTIME` is unset: eight workers for
-/// the tasks that read links (zenoh's default is two). A router forwards on those tasks, and
-/// one that forwards to a link nobody reads (an actor cut off the network) blocks until the
-/// link is closed; the task that closes it runs there too. With two, `tests/compose.rs` saw
-/// the cut actor's link never closed, or the router abort while closing it (zenoh issue
-/// #1876, "Blocking push can block the router indefinitely", open for zenoh 1.10); with
-/// more workers than links that can block at once, it closed within the lease.
-const ROUTER_RUNTIME: &str = "(rx: (worker_threads: 8))";
-
 /// Runs `csr router` until SIGINT or SIGTERM.
 pub fn run(args: RouterArgs) -> Result<(), CliError> {
-    if std::env::var_os("ZENOH_RUNTIME").is_none() {
-        // SAFETY: no other thread runs yet (the signal handler and the runtimes start below,
-        // and zenoh reads the variable when its first runtime starts).
-        unsafe { std::env::set_var("ZENOH_RUNTIME", ROUTER_RUNTIME) };
-    }
     let endpoints = &args.endpoints;
     let config = csr_protocol::router_config(
         &endpoints.listen(),

@@ -207,13 +207,13 @@ fn both_compose_files_are_valid_compose_files() {
     }
 }
 
-/// Not in CI yet: in five runs after the router fixes of `README.md` ("The router topology in
+/// Not in CI yet: in six runs after the router fixes of `README.md` ("The router topology in
 /// compose"), one failed when the learner, a client of the router, aborted in zenoh (`memory
 /// allocation of 93911626532136 bytes failed`) right after the actors joined, and one when the
 /// cut actor never found the learner again (zenoh issue #1876). Run it with
 /// `cargo test --release --test compose -- --ignored`.
 #[test]
-#[ignore = "2 of 5 runs failed in zenoh behind the router (README)"]
+#[ignore = "2 of 6 runs failed in zenoh behind the router (README)"]
 fn compose_through_a_router_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
  {
     deployment(&THROUGH_A_ROUTER);
