@@ -122,14 +122,19 @@ fn impossible_values_name_their_key() {
     ] {
         let text = antmaze_u_text().replace(from, to);
         assert_ne!(text, antmaze_u_text(), "{from} not in the file");
-        let err = Config::from_toml_str(&text, "bad.toml").unwrap_err();
-        match &err {
-            ConfigError::Invalid { file, key: k, .. } => {
-                assert_eq!(file, "bad.toml");
-                assert_eq!(k, key);
-            }
-            other => panic!("{to}: expected Invalid, got {other}"),
+        assert_eq!(refused_key(&text), key, "{to}");
+    }
+}
+
+/// The key a config text is refused for (as `bad.toml`); panics unless it is refused as
+/// [`ConfigError::Invalid`] naming that file.
+fn refused_key(text: &str) -> String {
+    match Config::from_toml_str(text, "bad.toml").unwrap_err() {
+        ConfigError::Invalid { file, key, .. } => {
+            assert_eq!(file, "bad.toml");
+            key
         }
+        other => panic!("expected Invalid, got {other}"),
     }
 }
 
@@ -240,13 +245,9 @@ fn a_method_holds_the_sections_to_its_own_terms() {
     let lesson = || {
         std::fs::read_to_string(configs_dir().join("baselines/pointmaze-u-lesson.toml")).unwrap()
     };
-    let key_of = |text: &str| match Config::from_toml_str(text, "m.toml").unwrap_err() {
-        ConfigError::Invalid { key, .. } => key,
-        other => panic!("expected Invalid, got {other}"),
-    };
     // CSR with LESSON's term
     let csr = antmaze_u_text().replace("stb_coef = 0.1", "stb_coef = 0.1\nslowness_coef = 1.0");
-    assert_eq!(key_of(&csr), "representation.slowness_coef");
+    assert_eq!(refused_key(&csr), "representation.slowness_coef");
     // LESSON with one of CSR's terms or explorations, or without its own term
     for (from, to, key) in [
         (
@@ -278,7 +279,7 @@ fn a_method_holds_the_sections_to_its_own_terms() {
     ] {
         let text = lesson().replace(from, to);
         assert_ne!(text, lesson(), "{from} not in the file");
-        assert_eq!(key_of(&text), key, "{to}");
+        assert_eq!(refused_key(&text), key, "{to}");
     }
     let unknown = lesson().replace("method = \"lesson\"", "method = \"hrac\"");
     let message = Config::from_toml_str(&unknown, "m.toml")
