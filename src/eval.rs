@@ -149,7 +149,7 @@ fn write_trace(
     writeln!(out, "{}", header.join(","))?;
     for (episode, chunk) in episodes.iter().enumerate() {
         let states = &chunk.observations[..chunk.rewards.len() * obs_dim];
-        let z = policies.encode(states);
+        let z = policies.encode_trajectory(states);
         for (t, reward) in chunk.rewards.iter().enumerate() {
             let (s, z_t) = (&states[t * obs_dim..], &z[t * sub..(t + 1) * sub]);
             let target = z_t

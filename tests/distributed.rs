@@ -1413,6 +1413,41 @@ fn hess_trains_pointmaze_u_through_csr_train_and_its_checkpoint_evaluates() {
 }
 
 #[test]
+fn hlps_trains_pointmaze_u_through_csr_train_and_its_checkpoint_evaluates() {
+    let (run_dir, rows) = a_short_baseline_run(
+        "hlps",
+        &[
+            "representation.update_every_episodes=2",
+            "representation.updates_per_round=5",
+            "hlps.gp_every_episodes=2",
+            "hlps.gp_updates_per_round=5",
+            "hlps.gp_batch_size=20",
+            // large enough to see the kernel move in five steps
+            "hlps.gp_lr=0.01",
+        ],
+    );
+    for own in ["losses/slowness_loss", "losses/gp_loss"] {
+        let trained = values(&rows, own);
+        assert!(
+            !trained.is_empty() && trained.iter().all(|v| v.is_finite()),
+            "HLPS's {own}: {trained:?}"
+        );
+    }
+    let length = values(&rows, "diagnostics/gp_log_length");
+    assert!(
+        length.iter().any(|&l| (l - 0.001).abs() > 1e-3),
+        "the kernel trained: {length:?}"
+    );
+    assert!(values(&rows, "losses/stb_loss").is_empty());
+    for file in ["subgoal_gp.state", "subgoal_gp.bpk"] {
+        assert!(
+            run_dir.join("checkpoint").join(file).exists(),
+            "the checkpoint holds {file}"
+        );
+    }
+}
+
+#[test]
 fn hrac_trains_pointmaze_u_through_csr_train_and_its_checkpoint_evaluates() {
     let (run_dir, rows) = a_short_baseline_run(
         "hrac",

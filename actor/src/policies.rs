@@ -5,13 +5,14 @@ use csr_agent::AgentError;
 use csr_agent::counts::CountSnapshot as Counts;
 use csr_agent::device::Backend;
 use csr_agent::exploration::{self, Candidates, Exploration, Exploring};
+use csr_agent::gp_smoothing::GpKernel;
 use csr_agent::networks;
 use csr_agent::representation::CausalEncoder;
 use csr_agent::rnd::Rnd;
 use csr_agent::sac::{SacPolicy, SacSpec};
-use csr_agent::subgoal_space;
+use csr_agent::subgoal_space::{SubgoalEncoder, SubgoalTrack};
 use csr_agent::td3::{ActionBounds, PolicyNet, PolicySpec};
-use csr_config::{Config, SubgoalSpace};
+use csr_config::{Config, Method};
 use csr_protocol::{Bundle, CountSnapshot, Shapes, SubgoalCandidates};
 use rand::rngs::StdRng;
 
@@ -56,7 +57,7 @@ pub fn candidates_from_wire(candidates: &SubgoalCandidates) -> Candidates {
 
 /// What an actor acts with: the networks of one bundle version of the run's method.
 pub enum Policies {
-    /// A two-level method's (CSR, LESSON, HRAC).
+    /// A two-level method's (CSR, LESSON, HRAC, HESS, HLPS).
     TwoLevel(Box<TwoLevelPolicies>),
     /// The flat SAC's.
     Flat(Box<FlatPolicy>),
@@ -92,11 +93,14 @@ impl Policies {
         }
     }
 
-    /// The subgoal-space coordinates of each of the row-major states `obs` (none for the flat
-    /// agent, which has no subgoal space).
-    pub fn encode(&self, obs: &[f32]) -> Vec<f32> {
+    /// The subgoal-space coordinates of one episode's consecutive states `obs` (row-major,
+    /// from its start; none for the flat agent, which has no subgoal space).
+    pub fn encode_trajectory(&self, obs: &[f32]) -> Vec<f32> {
         match self {
-            Self::TwoLevel(policies) => policies.encode(obs),
+            Self::TwoLevel(policies) => policies
+                .subgoals
+                .encode_trajectory(obs)
+                .expect("observation sizes are checked against the bundle's shapes"),
             Self::Flat(_) => Vec::new(),
         }
     }
@@ -168,14 +172,13 @@ impl FlatPolicy {
     }
 }
 
-/// `pi_l`, `pi_h`, `phi_c`, RND and the exploration rule (with the visit counts or HESS's
-/// candidates) of one bundle version.
+/// `pi_l`, `pi_h`, the subgoal map (`phi_c`, with HLPS's GP), RND and the exploration rule
+/// (with the visit counts or HESS's candidates) of one bundle version.
 pub struct TwoLevelPolicies {
     version: u64,
     low: PolicyNet,
     high: PolicyNet,
-    encoder: CausalEncoder,
-    subgoal_space: SubgoalSpace,
+    subgoals: SubgoalEncoder,
     rnd: Rnd,
     exploration: Box<dyn Exploration>,
     input: Vec<f32>,
@@ -191,17 +194,23 @@ impl TwoLevelPolicies {
         rnd.load_predictor(network(networks::RND_PREDICTOR)?)?;
         rnd.load_target(network(networks::RND_TARGET)?)?;
         let counts = counts_from_wire(&bundle.counts, bundle.shapes.subgoal_dim);
+        let phi_c = CausalEncoder::from_bytes(
+            &config.representation,
+            bundle.shapes.obs_dim,
+            network(networks::CAUSAL_ENCODER)?,
+            backend,
+        )?;
+        let mut subgoals = SubgoalEncoder::new(config.representation.subgoal_space, phi_c);
+        if config.method == Method::Hlps {
+            let kernel =
+                GpKernel::from_bytes(network(networks::SUBGOAL_GP)?)?.within(&config.hlps)?;
+            subgoals = subgoals.with_smoothing(kernel, config.hlps.window);
+        }
         let mut policies = Self {
             version: bundle.version,
             low: PolicyNet::from_bytes(low_spec, network(networks::LOW_ACTOR)?, backend)?,
             high: PolicyNet::from_bytes(high_spec, network(networks::HIGH_ACTOR)?, backend)?,
-            encoder: CausalEncoder::from_bytes(
-                &config.representation,
-                bundle.shapes.obs_dim,
-                network(networks::CAUSAL_ENCODER)?,
-                backend,
-            )?,
-            subgoal_space: config.representation.subgoal_space,
+            subgoals,
             rnd,
             exploration: exploration::for_method(
                 config,
@@ -218,7 +227,7 @@ impl TwoLevelPolicies {
     /// and subgoal): acting on them would send NaN actions into the simulator.
     fn probe(&mut self, shapes: &Shapes) -> Result<(), AgentError> {
         let obs = vec![0.0; shapes.obs_dim];
-        let z = subgoal_space::encode(SubgoalSpace::Learned, &self.encoder, &obs)?;
+        let z = self.subgoals.encode_trajectory(&obs)?;
         finite(&z, "the causal encoder")?;
         finite(
             &self.low_action(&obs, &vec![0.0; shapes.subgoal_dim]),
@@ -236,10 +245,12 @@ impl TwoLevelPolicies {
         self.version
     }
 
-    /// The subgoal-space coordinates of `s`: `phi_c(s)`, or the robot's xy
-    /// ([`csr_agent::subgoal_space`]).
-    pub fn encode(&self, obs: &[f32]) -> Vec<f32> {
-        subgoal_space::encode(self.subgoal_space, &self.encoder, obs)
+    /// The subgoal-space coordinates of `s`, the next state of the episode that `track`
+    /// follows: `phi_c(s)` or the robot's xy ([`csr_agent::subgoal_space`]), with HLPS's GP
+    /// over the states before it.
+    pub fn encode_next(&self, track: &mut SubgoalTrack, obs: &[f32]) -> Vec<f32> {
+        track
+            .push(&self.subgoals, obs)
             .expect("observation sizes are checked against the bundle's shapes")
     }
 

@@ -2,7 +2,7 @@
 //! networking: the actor process publishes what it returns, and `csr eval` runs it in
 //! evaluation mode.
 
-use csr_agent::subgoal_space;
+use csr_agent::subgoal_space::{self, SubgoalTrack};
 use csr_config::Config;
 use csr_protocol::{EpisodeChunk, HighLevelDecision};
 use csr_tasks::{Step, Task, TaskError};
@@ -249,7 +249,8 @@ fn run_two_level(
 
     let mut obs = task.reset(label.seed);
     task.set_goal(goal)?;
-    let mut z = policies.encode(&obs);
+    let mut track = SubgoalTrack::default();
+    let mut z = policies.encode_next(&mut track, &obs);
     let mut subgoal = vec![0.0; z.len()];
     let mut outcome = Outcome::default();
     let mut chunk = ChunkBuffer::new(label, policies.version(), goal, &obs);
@@ -305,7 +306,7 @@ fn run_two_level(
                 .for_each(|a| *a = (*a + low_noise.sample(rng)).clamp(-1.0, 1.0));
         }
         let step = task.step(&action)?;
-        let z_next = policies.encode(&step.obs);
+        let z_next = policies.encode_next(&mut track, &step.obs);
         // Lines 12-13: count phi_c(s_{t+1}); its RND novelty joins the reward.
         let intrinsic = if train {
             policies.record_visit(&z_next);

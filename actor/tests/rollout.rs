@@ -66,6 +66,29 @@ fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
     }
 }
 
+/// An episode's states `s_0..s_T` and subgoals `sg_0..sg_{T-1}` from its chunks, row-major
+/// (each chunk after the first repeats the previous one's final state first).
+fn episode_rows(chunks: &[EpisodeChunk], obs_dim: usize) -> (Vec<f32>, Vec<f32>) {
+    let observations = chunks
+        .iter()
+        .enumerate()
+        .flat_map(|(i, c)| c.observations[if i == 0 { 0 } else { obs_dim }..].to_vec())
+        .collect();
+    let subgoals = chunks.iter().flat_map(|c| c.subgoals.clone()).collect();
+    (observations, subgoals)
+}
+
+/// The bundle's `phi_c`, as an actor loads it.
+fn causal_encoder(config: &Config, bundle: &Bundle) -> CausalEncoder {
+    CausalEncoder::from_bytes(
+        &config.representation,
+        bundle.shapes.obs_dim,
+        bundle.network(networks::CAUSAL_ENCODER).unwrap(),
+        Backend::default(),
+    )
+    .unwrap()
+}
+
 fn run(config: &Config, bundle: &Bundle, mode: Mode, seed: u64) -> (Vec<EpisodeChunk>, f32, usize) {
     let mut task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
     let mut policies = Policies::from_bundle(config, bundle).unwrap();
@@ -98,13 +121,7 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
     let bundle = bundle(&config, &task, 1);
     let (chunks, _, steps) = run(&config, &bundle, Mode::Train, 5);
     let shapes = csr_actor::shapes(&config, &task);
-    let encoder = CausalEncoder::from_bytes(
-        &config.representation,
-        shapes.obs_dim,
-        bundle.network(networks::CAUSAL_ENCODER).unwrap(),
-        Backend::default(),
-    )
-    .unwrap();
+    let encoder = causal_encoder(&config, &bundle);
     let (obs_dim, k, h) = (
         shapes.obs_dim,
         shapes.subgoal_dim,
@@ -128,12 +145,7 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
     }
     assert!(chunks.last().unwrap().truncated);
 
-    let observations: Vec<f32> = chunks
-        .iter()
-        .enumerate()
-        .flat_map(|(i, c)| c.observations[if i == 0 { 0 } else { obs_dim }..].to_vec())
-        .collect();
-    let subgoals: Vec<f32> = chunks.iter().flat_map(|c| c.subgoals.clone()).collect();
+    let (observations, subgoals) = episode_rows(&chunks, obs_dim);
     let decisions: Vec<_> = chunks.iter().flat_map(|c| c.high_level.clone()).collect();
     let z = encoder.encode_rows(&observations).unwrap();
 
@@ -389,4 +401,69 @@ fn hess_actors_aim_at_the_lowest_scored_candidate_in_reach_and_say_which() {
             .flat_map(|c| &c.high_level)
             .all(|d| !d.by_count && d.candidate.is_empty())
     );
+}
+
+#[test]
+fn hlps_actors_step_subgoals_with_the_gp_over_each_states_window() {
+    use csr_agent::gp_smoothing::GpKernel;
+    use csr_agent::subgoal_space::SubgoalEncoder;
+    let mut config = config();
+    config.method = csr_config::Method::Hlps;
+    (config.exploration.rnd, config.exploration.count) = (false, false);
+    let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
+    let shapes = csr_actor::shapes(&config, &task);
+    let kernel = GpKernel {
+        log_signal: 1.0,
+        log_length: 0.0,
+        log_noise: -2.0,
+    };
+    let mut bundle = bundle(&config, &task, 1);
+    let err = Policies::from_bundle(&config, &bundle).err().unwrap();
+    assert!(
+        err.to_string().contains("no network \"subgoal_gp\""),
+        "{err}"
+    );
+    bundle.networks.push(NamedWeights {
+        name: networks::SUBGOAL_GP.into(),
+        bytes: kernel.to_bytes().unwrap(),
+    });
+    let (chunks, _, steps) = run(&config, &bundle, Mode::Train, 5);
+    let phi_c = causal_encoder(&config, &bundle);
+    let encoder = SubgoalEncoder::new(config.representation.subgoal_space, phi_c.clone())
+        .with_smoothing(kernel, config.hlps.window);
+    let obs_dim = shapes.obs_dim;
+    let (observations, subgoals) = episode_rows(&chunks, obs_dim);
+    let z = encoder.encode_trajectory(&observations).unwrap();
+    let phi = phi_c.encode_rows(&observations).unwrap();
+    let (k, h) = (shapes.subgoal_dim, config.hierarchy.subgoal_interval);
+    let (mut gp_fits, mut phi_fits) = (true, true);
+    for t in (1..steps).filter(|t| t % h != 0) {
+        for d in 0..k {
+            let found = subgoals[t * k + d];
+            let by = |z: &[f32]| subgoals[(t - 1) * k + d] + z[(t - 1) * k + d] - z[t * k + d];
+            gp_fits &= (by(&z) - found).abs() < 1e-4;
+            phi_fits &= (by(&phi) - found).abs() < 1e-4;
+        }
+    }
+    assert!(gp_fits, "sg_t = sg_t-1 + z_t-1 - z_t with the GP's z");
+    assert!(!phi_fits, "and not with phi alone");
+    let with_gp = |bytes: Vec<u8>| {
+        let mut other = bundle.clone();
+        let gp = other
+            .networks
+            .iter_mut()
+            .find(|n| n.name == networks::SUBGOAL_GP)
+            .unwrap();
+        gp.bytes = bytes;
+        Policies::from_bundle(&config, &other)
+            .err()
+            .map(|e| e.to_string())
+    };
+    assert!(with_gp(vec![1, 2, 3]).is_some(), "garbage is refused");
+    let tiny_noise = GpKernel {
+        log_noise: -60.0,
+        ..kernel
+    };
+    let err = with_gp(tiny_noise.to_bytes().unwrap()).expect("refused");
+    assert!(err.contains("log_noise"), "{err}");
 }

@@ -23,7 +23,11 @@ use std::collections::VecDeque;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::subgoal_space::SubgoalEncoder;
 use crate::{AgentError, state};
+
+/// Rows per encoder pass when embedding many states.
+const EMBED_CHUNK: usize = 8192;
 
 /// One finished episode: `T + 1` observations `s_0..s_T` and the `T` actions between them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -274,6 +278,29 @@ impl EpisodeStore {
         self.episodes
             .iter()
             .flat_map(|e| e.observations[self.obs_dim..].iter().copied())
+            .collect()
+    }
+
+    /// The subgoal coordinates under `encoder` of every visited state `s_1..s_T` of every
+    /// episode, in [`EpisodeStore::visited_rows`]'s order, for the
+    /// [`crate::counts::VisitCounts::refresh`] re-embedding. A map that reads the states
+    /// before each one (HLPS) gets each episode from its start.
+    pub fn embed_visited(&self, encoder: &SubgoalEncoder) -> Vec<f32> {
+        let held = "store rows have obs_dim";
+        if encoder.window() == 1 {
+            return self
+                .visited_rows()
+                .chunks(EMBED_CHUNK * self.obs_dim)
+                .flat_map(|rows| encoder.encode(rows).expect(held))
+                .collect();
+        }
+        self.episodes
+            .iter()
+            .flat_map(|e| {
+                let z = encoder.encode_trajectory(&e.observations).expect(held);
+                let dim = z.len() / (e.observations.len() / self.obs_dim);
+                z[dim..].to_vec()
+            })
             .collect()
     }
 

@@ -50,6 +50,7 @@ pub mod device;
 pub mod episodes;
 pub mod error;
 pub mod exploration;
+pub mod gp_smoothing;
 pub mod loss;
 pub mod networks;
 pub mod nn;

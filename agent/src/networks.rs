@@ -15,6 +15,10 @@ pub const RND_PREDICTOR: &str = "rnd_predictor";
 /// `psi_tar` (frozen, but sent so a bundle is self-contained).
 pub const RND_TARGET: &str = "rnd_target";
 
+/// HLPS's GP kernel over the subgoal space (`method = "hlps"`: its three parameters,
+/// [`crate::gp_smoothing::GpKernel::to_bytes`]).
+pub const SUBGOAL_GP: &str = "subgoal_gp";
+
 /// The flat SAC's policy (`method = "sac"`).
 pub const SAC_ACTOR: &str = "sac_actor";
 
@@ -28,15 +32,25 @@ pub const IN_BUNDLE: [&str; 5] = [
     RND_TARGET,
 ];
 
+/// Every network HLPS's bundle carries: the two-level ones and its GP kernel.
+pub const IN_HLPS_BUNDLE: [&str; 6] = [
+    LOW_ACTOR,
+    HIGH_ACTOR,
+    CAUSAL_ENCODER,
+    RND_PREDICTOR,
+    RND_TARGET,
+    SUBGOAL_GP,
+];
+
 /// Every network the flat SAC's bundle carries.
 pub const IN_FLAT_BUNDLE: [&str; 1] = [SAC_ACTOR];
 
 /// The networks a bundle of `method` carries, in order.
 pub fn in_bundle(method: Method) -> &'static [&'static str] {
-    if method.is_hierarchical() {
-        &IN_BUNDLE
-    } else {
-        &IN_FLAT_BUNDLE
+    match method {
+        Method::Sac => &IN_FLAT_BUNDLE,
+        Method::Hlps => &IN_HLPS_BUNDLE,
+        Method::Csr | Method::Lesson | Method::Hrac | Method::Hess => &IN_BUNDLE,
     }
 }
 

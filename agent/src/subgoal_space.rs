@@ -2,11 +2,14 @@
 //! `phi_c` (the paper), or the robot's x and y (a debugging switch).
 //!
 //! Every coordinate the hierarchy computes with (the subgoal transition, the low-level reward,
-//! the visit counts, RND's input) comes from [`encode`], on the learner and on actors alike.
+//! the visit counts, RND's input) comes from a [`SubgoalEncoder`] (an actor's through a
+//! [`SubgoalTrack`]), on the learner and on actors alike; [`encode`] is its per-state map
+//! before HLPS's GP.
 
 use csr_config::SubgoalSpace;
 
 use crate::AgentError;
+use crate::gp_smoothing::GpKernel;
 use crate::representation::{CausalEncoder, row_count};
 
 /// The subgoal-space coordinates of row-major observations: `phi_c(s)` for
@@ -23,25 +26,141 @@ pub fn encode(
     }
 }
 
-/// [`encode`] with its space and a copy of `phi_c` bundled: a snapshot of the map from
-/// observations to subgoal coordinates that can live on another thread than the
-/// representation that made it (the learner's low level relabels its rewards with one between
-/// representation rounds).
+/// [`encode`] with its space and a copy of `phi_c` bundled, and HLPS's GP over the states
+/// before each one where the method has it: the map from states to subgoal coordinates, one
+/// snapshot that can live on another thread than the representation that made it (the
+/// learner's low level relabels its rewards with one between representation rounds) or on an
+/// actor.
+///
+/// Without the GP a state's coordinate is a function of the state alone (`window() == 1`).
+/// With it the coordinate of a state reads the `window - 1` states before it in its episode,
+/// so the map takes sequences of consecutive states ([`SubgoalEncoder::encode_sequences`],
+/// [`SubgoalEncoder::encode_trajectory`], [`SubgoalTrack`] on an actor).
 #[derive(Debug, Clone)]
 pub struct SubgoalEncoder {
     space: SubgoalSpace,
     phi_c: CausalEncoder,
+    smoothing: Option<(GpKernel, usize)>,
 }
 
 impl SubgoalEncoder {
     /// The map of `space` with `phi_c` (used for [`SubgoalSpace::Learned`] only).
     pub fn new(space: SubgoalSpace, phi_c: CausalEncoder) -> Self {
-        Self { space, phi_c }
+        Self {
+            space,
+            phi_c,
+            smoothing: None,
+        }
     }
 
-    /// The subgoal-space coordinates of row-major observations, row-major `[rows, dim]`.
+    /// This map read through HLPS's GP of `kernel` over windows of `window` states
+    /// ([`crate::gp_smoothing`]).
+    pub fn with_smoothing(self, kernel: GpKernel, window: usize) -> Self {
+        Self {
+            smoothing: Some((kernel, window.max(1))),
+            ..self
+        }
+    }
+
+    /// How many states, the newest last, one coordinate reads (1: the state alone).
+    pub fn window(&self) -> usize {
+        self.smoothing.map_or(1, |(_, window)| window)
+    }
+
+    /// The width of one state.
+    pub fn obs_dim(&self) -> usize {
+        self.phi_c.obs_dim()
+    }
+
+    /// The subgoal-space coordinates of row-major states taken one by one, row-major `[rows,
+    /// dim]`. Refused where a coordinate reads the states before it (HLPS): there the callers
+    /// have sequences.
     pub fn encode(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        if self.window() > 1 {
+            return Err(AgentError::Shape(format!(
+                "a subgoal coordinate here reads the {} states up to it: encode sequences",
+                self.window()
+            )));
+        }
+        self.encode_sequences(obs, 1)
+    }
+
+    /// `encode` without the GP: `phi_c(s)` or the xy of each row.
+    fn unsmoothed(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
         encode(self.space, &self.phi_c, obs)
+    }
+
+    /// The coordinates of every position of sequences of `len` consecutive states of one
+    /// episode each (`states` row-major `[sequences, len, obs_dim]`), row-major
+    /// `[sequences, len, dim]`. With the GP each position reads the `window - 1` before it
+    /// within its sequence, the sequence's first state standing in before its start (so a
+    /// sequence should begin `window - 1` states before the first position that matters, or
+    /// at its episode's start).
+    pub fn encode_sequences(&self, states: &[f32], len: usize) -> Result<Vec<f32>, AgentError> {
+        let rows = row_count(states, self.obs_dim(), "observation")?;
+        if len == 0 || rows % len != 0 {
+            return Err(AgentError::Shape(format!(
+                "{rows} states are no whole sequences of {len}"
+            )));
+        }
+        let phi = self.unsmoothed(states)?;
+        Ok(match self.smoothing {
+            Some((kernel, window)) => {
+                kernel.smooth_sequences(states, &phi, len, self.obs_dim(), window)?
+            }
+            None => phi,
+        })
+    }
+
+    /// The coordinates of one episode's consecutive states from its start (row-major), each
+    /// reading the ones before it as [`SubgoalEncoder::encode_sequences`] does.
+    pub fn encode_trajectory(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        let rows = row_count(obs, self.obs_dim(), "observation")?;
+        if rows == 0 {
+            return Ok(Vec::new());
+        }
+        self.encode_sequences(obs, rows)
+    }
+}
+
+/// The coordinates of one episode's states as they come, on an actor: the same numbers as
+/// [`SubgoalEncoder::encode_trajectory`] of the episode so far, each state's `phi` computed
+/// once.
+#[derive(Debug, Default)]
+pub struct SubgoalTrack {
+    states: Vec<f32>,
+    phi: Vec<f32>,
+}
+
+impl SubgoalTrack {
+    /// The coordinate of `obs`, the next state of the episode (the first after [`Self::reset`]
+    /// or construction).
+    pub fn push(&mut self, encoder: &SubgoalEncoder, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
+        let Some((kernel, window)) = encoder.smoothing else {
+            return encoder.encode(obs);
+        };
+        let phi = encoder.unsmoothed(obs)?;
+        let (od, dim) = (obs.len(), phi.len());
+        if self.states.is_empty() {
+            // the first state stands in for the ones before the start
+            for _ in 1..window {
+                self.states.extend_from_slice(obs);
+                self.phi.extend_from_slice(&phi);
+            }
+        } else {
+            self.states.drain(..od);
+            self.phi.drain(..dim);
+        }
+        self.states.extend_from_slice(obs);
+        self.phi.extend_from_slice(&phi);
+        let mean = kernel.posterior_mean(&self.states, &self.phi, od)?;
+        Ok(mean[(window - 1) * dim..].to_vec())
+    }
+
+    /// Forgets the episode: the next state pushed is a first one.
+    pub fn reset(&mut self) {
+        self.states.clear();
+        self.phi.clear();
     }
 }
 
@@ -105,6 +224,60 @@ mod tests {
     #[should_panic(expected = "subgoal transition")]
     fn a_subgoal_of_another_width_than_z_is_a_bug() {
         advance(&mut [0.0; 2], &[0.0; 3], &[0.0; 3]);
+    }
+
+    fn xy_encoder() -> SubgoalEncoder {
+        let config = csr_config::RepresentationConfig::default();
+        let device = crate::device::Backend::Flex.device();
+        SubgoalEncoder::new(SubgoalSpace::Xy, CausalEncoder::new(&config, 3, &device))
+    }
+
+    #[test]
+    fn a_track_gives_the_trajectorys_coordinates_state_by_state() {
+        let kernel = GpKernel {
+            log_signal: 1.0,
+            log_length: 0.0,
+            log_noise: -2.0,
+        };
+        let episode: Vec<f32> = (0..6)
+            .flat_map(|t| [t as f32 * 0.4, (t as f32).sin(), 9.0])
+            .collect();
+        for encoder in [
+            xy_encoder(),
+            xy_encoder().with_smoothing(kernel, 1),
+            xy_encoder().with_smoothing(kernel, 3),
+        ] {
+            let whole = encoder.encode_trajectory(&episode).unwrap();
+            if encoder.window() == 1 {
+                assert_eq!(encoder.encode(&episode).unwrap(), whole, "one state alone");
+            }
+            let mut track = SubgoalTrack::default();
+            let mut one_by_one = Vec::new();
+            for state in episode.chunks(3) {
+                one_by_one.extend(track.push(&encoder, state).unwrap());
+            }
+            assert_eq!(one_by_one, whole, "window {}", encoder.window());
+            track.reset();
+            assert_eq!(
+                track.push(&encoder, &episode[6..9]).unwrap(),
+                encoder.encode_trajectory(&episode[6..9]).unwrap(),
+                "a reset starts afresh"
+            );
+        }
+        let plain = xy_encoder().encode_trajectory(&episode).unwrap();
+        let smoothed = xy_encoder()
+            .with_smoothing(kernel, 3)
+            .encode_trajectory(&episode)
+            .unwrap();
+        assert_eq!(plain, xy_rows(&episode, 3).unwrap());
+        assert_ne!(plain, smoothed, "the GP moves the coordinates");
+        assert!(
+            xy_encoder()
+                .with_smoothing(kernel, 3)
+                .encode(&episode)
+                .is_err(),
+            "states taken alone are refused where a coordinate reads the ones before"
+        );
     }
 
     #[test]

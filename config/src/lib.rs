@@ -8,10 +8,10 @@
 //! # Brief overview
 //! - [`Config`]: the whole run, split by concern: [`TaskConfig`], [`HierarchyConfig`],
 //!   [`Td3Config`], [`RepresentationConfig`], [`ExplorationConfig`], [`LearnerConfig`], and
-//!   HRAC's [`AdjacencyConfig`], HESS's [`HessConfig`] and the flat SAC's [`SacConfig`].
+//!   HRAC's [`AdjacencyConfig`], HESS's [`HessConfig`], HLPS's [`HlpsConfig`] and the flat SAC's [`SacConfig`].
 //! - Every field has a doc line and a default (Table II's value where the paper gives one), so
 //!   a file may omit keys; the files in `configs/` spell out every key of the sections their
-//!   method reads (`[adjacency]` in HRAC's files only, `[hess]` in HESS's, `[sac]` in SAC's).
+//!   method reads (`[adjacency]` in HRAC's files only, `[hess]` in HESS's, `[hlps]` in HLPS's, `[sac]` in SAC's).
 //!
 //! # Example
 //! ```
@@ -40,8 +40,8 @@ use serde::{Deserialize, Serialize};
 pub use error::ConfigError;
 pub use sections::{
     AdjacencyConfig, CountBound, CountStaleness, DynamicsGradient, ExplorationConfig, HessConfig,
-    HierarchyConfig, IntrinsicReward, LearnerConfig, Method, RepresentationConfig, SacConfig,
-    StabilitySampling, SubgoalSpace, TaskConfig, Td3Config,
+    HierarchyConfig, HlpsConfig, IntrinsicReward, LearnerConfig, Method, RepresentationConfig,
+    SacConfig, StabilitySampling, SubgoalSpace, TaskConfig, Td3Config,
 };
 
 /// The version of the config schema that this crate reads.
@@ -83,6 +83,9 @@ pub struct Config {
     /// HESS's active exploration (`method = "hess"` only).
     #[serde(default)]
     pub hess: HessConfig,
+    /// HLPS's Gaussian-process layer (`method = "hlps"` only).
+    #[serde(default)]
+    pub hlps: HlpsConfig,
 }
 
 impl Config {

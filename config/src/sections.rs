@@ -295,6 +295,11 @@ pub enum Method {
     /// aims at the explored cell of least novelty plus potential ([`HessConfig`]). No RND, no
     /// eq. (13) counts.
     Hess,
+    /// HLPS (Wang et al., ICML 2024): LESSON's slowness space read through a Gaussian process
+    /// whose Matérn-3/2 kernel works on distances between raw states: a state's subgoal
+    /// coordinate is the GP's posterior mean at it given `phi` of itself and the states just
+    /// before it in its episode ([`HlpsConfig`]). No stability term, no RND, no counts.
+    Hlps,
     /// Flat, goal-conditioned SAC (Haarnoja et al., 2018): the non-hierarchical baseline, one
     /// policy from `(s, g)` to actions trained on the task's reward, exploring by its entropy
     /// alone ([`SacConfig`]). No subgoal, no representation, no RND, no counts.
@@ -309,6 +314,7 @@ impl Method {
             Method::Lesson => "lesson",
             Method::Hrac => "hrac",
             Method::Hess => "hess",
+            Method::Hlps => "hlps",
             Method::Sac => "sac",
         }
     }
@@ -319,11 +325,11 @@ impl Method {
     }
 
     /// Whether the subgoal space is learned by the representation's update rounds (CSR,
-    /// LESSON, HESS); HRAC's is the fixed xy and the flat SAC has none: their learners run no
+    /// LESSON, HESS, HLPS); HRAC's is the fixed xy and the flat SAC has none: their learners run no
     /// representation round.
     pub fn learns_subgoal_space(self) -> bool {
         match self {
-            Method::Csr | Method::Lesson | Method::Hess => true,
+            Method::Csr | Method::Lesson | Method::Hess | Method::Hlps => true,
             Method::Hrac | Method::Sac => false,
         }
     }
@@ -441,6 +447,58 @@ impl Default for HessConfig {
             late_stb_coef: 0.1,
             late_stability_after_episodes: 500,
             success_window_episodes: 50,
+        }
+    }
+}
+
+/// `[hlps]`: HLPS's Gaussian-process layer over the slowness space (`method = "hlps"` only;
+/// the section is ignored otherwise). Defaults are HLPS's code (vi2enne/HLPS,
+/// `arguments/arguments_hlps.py`) where it has the value; the kernel's three parameters are
+/// logarithms, as there, each clamped to its range after every step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HlpsConfig {
+    /// States one subgoal coordinate reads: the state itself and the `window - 1` before it in
+    /// its episode, the first state repeated before the start (HLPS: `time_window`, 3).
+    pub window: usize,
+    /// A GP round every this many episodes (HLPS: every 100th episode trains the GP instead
+    /// of `phi`).
+    pub gp_every_episodes: u64,
+    /// Gradient steps on the kernel's parameters per GP round (HLPS: one per env step of
+    /// that episode, 500 on its mazes).
+    pub gp_updates_per_round: usize,
+    /// Slowness triplets per GP step; the GP runs over all four states of each (HLPS: 100).
+    pub gp_batch_size: usize,
+    /// Adam's learning rate on the kernel's parameters (HLPS: `gplr`, 1e-5).
+    pub gp_lr: f64,
+    /// Initial log of the signal variance gamma^2 (HLPS: 1.0).
+    pub log_signal: f32,
+    /// Initial log of the length scale l, in raw-state distance (HLPS: 0.001).
+    pub log_length: f32,
+    /// Initial log of the noise variance sigma^2 (HLPS: -3.0).
+    pub log_noise: f32,
+    /// Clamp of `log_signal` after every step (HLPS: [-1, 1]).
+    pub log_signal_range: [f32; 2],
+    /// Clamp of `log_length` after every step (HLPS: [-1, 1]).
+    pub log_length_range: [f32; 2],
+    /// Clamp of `log_noise` after every step (HLPS: [-3, -1]).
+    pub log_noise_range: [f32; 2],
+}
+
+impl Default for HlpsConfig {
+    fn default() -> Self {
+        Self {
+            window: 3,
+            gp_every_episodes: 100,
+            gp_updates_per_round: 500,
+            gp_batch_size: 100,
+            gp_lr: 1e-5,
+            log_signal: 1.0,
+            log_length: 0.001,
+            log_noise: -3.0,
+            log_signal_range: [-1.0, 1.0],
+            log_length_range: [-1.0, 1.0],
+            log_noise_range: [-3.0, -1.0],
         }
     }
 }

@@ -5,6 +5,15 @@ use crate::{Config, Method, SCHEMA_VERSION, SubgoalSpace};
 /// A failed check: the dotted key and what is wrong with its value.
 pub(crate) type Invalid = (String, String);
 
+/// The longest HLPS window `hlps.window` accepts.
+const MAX_HLPS_WINDOW: usize = 16;
+
+/// The widest range of the GP kernel's log parameters `[hlps]` accepts.
+const MAX_HLPS_LOG: f32 = 20.0;
+
+/// The most triplets `hlps.gp_batch_size` accepts.
+const MAX_HLPS_GP_BATCH: usize = 512;
+
 fn fail(key: &str, reason: impl Into<String>) -> Invalid {
     (key.to_string(), reason.into())
 }
@@ -202,7 +211,8 @@ impl Config {
 impl Config {
     /// Holds the sections to what `method` is: CSR has no slowness term; LESSON has that term
     /// alone, in a learned subgoal space, with neither RND nor counts; HESS adds the stability
-    /// term to LESSON's; HRAC has the xy space
+    /// term to LESSON's; HLPS reads LESSON's space through its GP, without the stability term
+    /// or the off-policy correction; HRAC has the xy space
     /// and its adjacency network, with neither RND nor counts.
     fn validate_method(&self) -> Result<(), Invalid> {
         let r = &self.representation;
@@ -229,6 +239,24 @@ impl Config {
                 self.validate_slowness_space()?;
                 positive("representation.stb_coef", r.stb_coef.into())?;
                 self.validate_hess()
+            }
+            Method::Hlps => {
+                if r.stb_coef != 0.0 {
+                    return Err(fail(
+                        "representation.stb_coef",
+                        "is CSR's and HESS's, not HLPS's: must be 0 with method = \"hlps\"",
+                    ));
+                }
+                if self.hierarchy.off_policy_correction {
+                    // The correction re-encodes states without the ones before them.
+                    return Err(fail(
+                        "hierarchy.off_policy_correction",
+                        "needs a subgoal coordinate of one state alone: must be false with \
+                         method = \"hlps\" (HLPS's code has no correction either)",
+                    ));
+                }
+                self.validate_slowness_space()?;
+                self.validate_hlps()
             }
             Method::Hrac => {
                 if r.subgoal_space != SubgoalSpace::Xy {
@@ -308,6 +336,68 @@ impl Config {
             "hess.success_window_episodes",
             h.success_window_episodes as u64,
         )
+    }
+
+    /// `[hlps]`, checked for HLPS only (other methods ignore the section).
+    fn validate_hlps(&self) -> Result<(), Invalid> {
+        let h = &self.hlps;
+        if !(1..=MAX_HLPS_WINDOW).contains(&h.window) {
+            return Err(fail(
+                "hlps.window",
+                format!("must be 1 to {MAX_HLPS_WINDOW} states, got {}", h.window),
+            ));
+        }
+        at_least_one("hlps.gp_every_episodes", h.gp_every_episodes)?;
+        at_least_one("hlps.gp_batch_size", h.gp_batch_size as u64)?;
+        if h.gp_batch_size > MAX_HLPS_GP_BATCH {
+            // The GP solves a (4 x batch)-square system per step.
+            return Err(fail(
+                "hlps.gp_batch_size",
+                format!(
+                    "must be at most {MAX_HLPS_GP_BATCH}, got {}",
+                    h.gp_batch_size
+                ),
+            ));
+        }
+        positive("hlps.gp_lr", h.gp_lr)?;
+        let ranges = [
+            ("hlps.log_signal", h.log_signal, h.log_signal_range),
+            ("hlps.log_length", h.log_length, h.log_length_range),
+            ("hlps.log_noise", h.log_noise, h.log_noise_range),
+        ];
+        for (key, value, [low, high]) in ranges {
+            if !(-MAX_HLPS_LOG..=MAX_HLPS_LOG).contains(&low)
+                || !(-MAX_HLPS_LOG..=MAX_HLPS_LOG).contains(&high)
+                || low > high
+            {
+                return Err(fail(
+                    &format!("{key}_range"),
+                    format!(
+                        "must be two numbers within [-{MAX_HLPS_LOG}, {MAX_HLPS_LOG}], low \
+                         first, got [{low}, {high}]"
+                    ),
+                ));
+            }
+            if !(low..=high).contains(&value) {
+                return Err(fail(
+                    key,
+                    format!("must lie in {key}_range [{low}, {high}], got {value}"),
+                ));
+            }
+        }
+        // sigma^2 / gamma^2 at its smallest: K + sigma^2 I of a window of one repeated state
+        // has no Cholesky factor in f64 much below 1e-16.
+        let ratio = h.log_noise_range[0] - h.log_signal_range[1];
+        if ratio < -MAX_HLPS_LOG {
+            return Err(fail(
+                "hlps.log_noise_range",
+                format!(
+                    "its low end must be at most {MAX_HLPS_LOG} below log_signal_range's high \
+                     end, got {ratio}"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// `[sac]`, checked for SAC only (other methods ignore the section).

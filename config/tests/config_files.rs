@@ -286,12 +286,12 @@ fn a_method_holds_the_sections_to_its_own_terms() {
     ] {
         assert_edit_refused(&lesson(), from, to, key);
     }
-    let unknown = lesson().replace("method = \"lesson\"", "method = \"hlps\"");
+    let unknown = lesson().replace("method = \"lesson\"", "method = \"hiro\"");
     let message = Config::from_toml_str(&unknown, "m.toml")
         .unwrap_err()
         .to_string();
     assert!(
-        message.contains("method") && message.contains("hlps"),
+        message.contains("method") && message.contains("hiro"),
         "{message}"
     );
 }
@@ -338,6 +338,66 @@ fn hess_needs_the_slowness_and_stability_terms_and_no_csr_bonus() {
         ),
     ] {
         assert_edit_refused(&hess(), from, to, key);
+    }
+}
+
+#[test]
+fn hlps_needs_the_slowness_space_no_correction_and_kernel_values_in_range() {
+    let hlps =
+        || std::fs::read_to_string(configs_dir().join("baselines/pointmaze-u-hlps.toml")).unwrap();
+    let config = Config::from_toml_str(&hlps(), "hlps.toml").unwrap();
+    assert!(config.method.learns_subgoal_space());
+    assert_eq!(config.hlps.window, 3);
+    for (from, to, key) in [
+        (
+            "stb_coef = 0.0",
+            "stb_coef = 0.01",
+            "representation.stb_coef",
+        ),
+        ("count = false", "count = true", "exploration.count"),
+        ("rnd = false", "rnd = true", "exploration.rnd"),
+        (
+            "off_policy_correction = false",
+            "off_policy_correction = true",
+            "hierarchy.off_policy_correction",
+        ),
+        (
+            "slowness_coef = 1.0",
+            "slowness_coef = 0.0",
+            "representation.slowness_coef",
+        ),
+        ("window = 3", "window = 0", "hlps.window"),
+        ("window = 3", "window = 17", "hlps.window"),
+        (
+            "gp_batch_size = 100",
+            "gp_batch_size = 513",
+            "hlps.gp_batch_size",
+        ),
+        ("gp_lr = 0.00001", "gp_lr = 0.0", "hlps.gp_lr"),
+        (
+            "gp_every_episodes = 100",
+            "gp_every_episodes = 0",
+            "hlps.gp_every_episodes",
+        ),
+        ("log_noise = -3.0", "log_noise = 0.0", "hlps.log_noise"),
+        (
+            "log_length_range = [-1.0, 1.0]",
+            "log_length_range = [1.0, -1.0]",
+            "hlps.log_length_range",
+        ),
+        (
+            "log_length_range = [-1.0, 1.0]",
+            "log_length_range = [-30.0, 1.0]",
+            "hlps.log_length_range",
+        ),
+        // noise 20.5 e-folds below the signal: no Cholesky factor of a repeated state
+        (
+            "log_noise_range = [-3.0, -1.0]",
+            "log_noise_range = [-19.5, -1.0]",
+            "hlps.log_noise_range",
+        ),
+    ] {
+        assert_edit_refused(&hlps(), from, to, key);
     }
 }
 

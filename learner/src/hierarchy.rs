@@ -1,7 +1,8 @@
 //! The low-level TD3 batch, relabelled with the current representation (section III-A).
 //!
 //! The low-level replay keeps raw states `s_t, s_{t+1}` and the subgoal `sg_t` the actor saw.
-//! At sample time, with the learner's current `phi_c`:
+//! At sample time, with the learner's current `phi_c` (HLPS: read through its GP over each
+//! state and the ones before it, [`csr_agent::gp_smoothing`]):
 //!
 //! ```text
 //! sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1})            (subgoal transition)
@@ -23,6 +24,8 @@ pub struct LowLevelBatch {
     next_subgoal: Vec<f32>,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
+    /// HLPS: each row's states from `window - 1` before `s_t` to `s_{t+1}`.
+    sequences: Vec<f32>,
 }
 
 impl LowLevelBatch {
@@ -34,6 +37,7 @@ impl LowLevelBatch {
             next_subgoal: Vec::new(),
             obs: Vec::new(),
             next_obs: Vec::new(),
+            sequences: Vec::new(),
         }
     }
 
@@ -50,8 +54,7 @@ impl LowLevelBatch {
             .sample_into(size, rng, &mut self.raw)
             .map_err(|e| AgentError::Shape(e.to_string()))?;
         let obs_dim = replay.spec().obs_dim;
-        let z = subgoals.encode(&self.raw.obs)?;
-        let z_next = subgoals.encode(&self.raw.next_obs)?;
+        let (z, z_next) = self.encode(replay, subgoals)?;
         let k = self.subgoal_dim;
         self.next_subgoal.clear();
         self.next_subgoal.extend_from_slice(&self.raw.extra);
@@ -70,6 +73,41 @@ impl LowLevelBatch {
             &mut self.next_obs,
         );
         Ok(())
+    }
+
+    /// `z_t` and `z_{t+1}` of the sampled rows. Where a coordinate reads the states before it
+    /// (HLPS), each row's sequence `s_{t-w+1} .. s_t, s_{t+1}` is gathered from the replay
+    /// ([`ReplayBuffer::states_before`]) and encoded in one pass.
+    fn encode(
+        &mut self,
+        replay: &ReplayBuffer,
+        subgoals: &SubgoalEncoder,
+    ) -> Result<(Vec<f32>, Vec<f32>), AgentError> {
+        let window = subgoals.window();
+        if window == 1 {
+            return Ok((
+                subgoals.encode(&self.raw.obs)?,
+                subgoals.encode(&self.raw.next_obs)?,
+            ));
+        }
+        let obs_dim = replay.spec().obs_dim;
+        let len = window + 1;
+        self.sequences.clear();
+        for (row, &slot) in self.raw.indices.iter().enumerate() {
+            replay.states_before(slot, window - 1, &mut self.sequences);
+            let rows = row * obs_dim..(row + 1) * obs_dim;
+            self.sequences
+                .extend_from_slice(&self.raw.obs[rows.clone()]);
+            self.sequences.extend_from_slice(&self.raw.next_obs[rows]);
+        }
+        let all = subgoals.encode_sequences(&self.sequences, len)?;
+        let k = self.subgoal_dim;
+        let at = |position: usize| -> Vec<f32> {
+            all.chunks(len * k)
+                .flat_map(|sequence| sequence[position * k..(position + 1) * k].iter().copied())
+                .collect()
+        };
+        Ok((at(window - 1), at(window)))
     }
 
     /// The sampled batch as TD3 sees it.
@@ -133,5 +171,67 @@ mod tests {
             assert_eq!(td3.action[row], 0.5);
             assert_eq!(td3.done[row], 0.0, "low-level transitions never end");
         }
+    }
+
+    #[test]
+    fn hlps_relabels_with_each_states_window_from_the_replay() {
+        // One episode of five xy states pushed in order; with the GP over windows of 3, the
+        // relabelled reward of every sampled row must be the one the episode's whole
+        // trajectory gives: -||sg_t + z_t - z_{t+1}||, z = encode_trajectory(episode).
+        use csr_agent::gp_smoothing::GpKernel;
+        let config = RepresentationConfig {
+            subgoal_space: SubgoalSpace::Xy,
+            ..RepresentationConfig::default()
+        };
+        let representation = Representation::new(&config, 20, 3, 1, Backend::Flex, 0);
+        let kernel = GpKernel {
+            log_signal: 1.0,
+            log_length: 0.0,
+            log_noise: -2.0,
+        };
+        let subgoals = representation.subgoal_encoder().with_smoothing(kernel, 3);
+        let states: Vec<f32> = (0..6)
+            .flat_map(|t| [t as f32 * 0.5, (t as f32 * 0.7).cos(), 1.0])
+            .collect();
+        let z = subgoals.encode_trajectory(&states).unwrap();
+        let spec = ReplaySpec {
+            obs_dim: 3,
+            action_dim: 1,
+            extra_dim: 2,
+            capacity: 16,
+        };
+        let mut replay = ReplayBuffer::new(spec);
+        for t in 0..5 {
+            replay.push(&Transition {
+                obs: &states[t * 3..(t + 1) * 3],
+                action: &[0.0],
+                reward: 0.0,
+                next_obs: &states[(t + 1) * 3..(t + 2) * 3],
+                done: false,
+                extra: &[t as f32, 1.0],
+            });
+        }
+        let mut batch = LowLevelBatch::new(&spec);
+        let mut rng = StdRng::seed_from_u64(3);
+        batch.sample(&replay, &subgoals, 32, &mut rng).unwrap();
+        let td3 = batch.td3();
+        let mut seen = [false; 5];
+        for (row, &slot) in batch.raw.indices.iter().enumerate() {
+            let t = slot;
+            seen[t] = true;
+            let next: Vec<f32> = (0..2)
+                .map(|d| [t as f32, 1.0][d] + z[t * 2 + d] - z[(t + 1) * 2 + d])
+                .collect();
+            let expected = -(next[0] * next[0] + next[1] * next[1]).sqrt();
+            assert!(
+                (td3.reward[row] - expected).abs() < 1e-5,
+                "step {t}: {} against {expected}",
+                td3.reward[row]
+            );
+            for (got, want) in td3.next_obs[row * 5 + 3..][..2].iter().zip(&next) {
+                assert!((got - want).abs() < 1e-5, "sg_t+1 {got} against {want}");
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "every step sampled: {seen:?}");
     }
 }

@@ -282,6 +282,41 @@ impl ReplayBuffer {
         }
     }
 
+    /// Appends to `out` the `back` states before storage slot `slot`'s state in its episode,
+    /// oldest first, as far as the buffer still holds them: it walks back through the slots
+    /// before `slot` while each one's next state is, number for number, the state of the one
+    /// after it (an episode's transitions are pushed in order). Where the walk stops sooner
+    /// (the episode's start, or the buffer's oldest slot), the earliest state reached stands
+    /// in for the rest, as HLPS repeats an episode's first state before its start.
+    ///
+    /// # Panics
+    /// If `slot` is not occupied.
+    pub fn states_before(&self, slot: usize, back: usize, out: &mut Vec<f32>) {
+        assert!(slot < self.len, "slot {slot} of {} occupied", self.len);
+        let cap = self.spec.capacity;
+        let mut chain = vec![slot];
+        while chain.len() <= back {
+            let at = *chain.last().expect("not empty");
+            // the slot written just before `at`, if there is one
+            let before = if self.len == cap || at > 0 {
+                (at + cap - 1) % cap
+            } else {
+                break;
+            };
+            if before == slot || self.next_obs.row(before) != self.obs.row(at) {
+                break;
+            }
+            chain.push(before);
+        }
+        let earliest = *chain.last().expect("not empty");
+        for _ in chain.len()..=back {
+            out.extend_from_slice(self.obs.row(earliest));
+        }
+        for &at in chain[1..].iter().rev() {
+            out.extend_from_slice(self.obs.row(at));
+        }
+    }
+
     /// Samples `batch_size` storage slots uniformly with replacement into `out`.
     ///
     /// The slots are storage positions, valid for [`gather_into`](Self::gather_into) until the
@@ -596,6 +631,46 @@ mod tests {
         let mut buffer = ReplayBuffer::new(SPEC);
         (0..n).for_each(|k| push_numbered(&mut buffer, k));
         buffer
+    }
+
+    /// The state of [`push_numbered`]'s transition `k`.
+    fn obs(k: usize) -> [f32; 3] {
+        let v = k as f32;
+        [v, v + 0.1, v + 0.2]
+    }
+
+    #[test]
+    fn states_before_walk_back_through_one_episode() {
+        let before = |buffer: &ReplayBuffer, slot: usize, back: usize| {
+            let mut out = Vec::new();
+            buffer.states_before(slot, back, &mut out);
+            out
+        };
+        // Not full: transitions 0, 1, 2 in slots 0, 1, 2, each next state the next one's state.
+        let buffer = filled(3);
+        assert_eq!(before(&buffer, 2, 2), [obs(0), obs(1)].concat());
+        assert_eq!(
+            before(&buffer, 0, 2),
+            [obs(0), obs(0)].concat(),
+            "the start repeats"
+        );
+        assert_eq!(before(&buffer, 1, 3), [obs(0), obs(0), obs(0)].concat());
+        assert!(before(&buffer, 1, 0).is_empty());
+        // Full, wrapped: slots hold 5, 6, 2, 3, 4; the oldest (2) stands in before itself.
+        let buffer = filled(7);
+        assert_eq!(before(&buffer, 1, 3), [obs(3), obs(4), obs(5)].concat());
+        assert_eq!(before(&buffer, 3, 2), [obs(2), obs(2)].concat());
+        // A new episode: its first state is no previous transition's next state.
+        let mut buffer = filled(2);
+        buffer.push(&Transition {
+            obs: &[50.0, 50.0, 50.0],
+            action: &[0.0, 0.0],
+            reward: 0.0,
+            next_obs: &[51.0, 51.0, 51.0],
+            done: false,
+            extra: &[0.0],
+        });
+        assert_eq!(before(&buffer, 2, 2), [[50.0; 3], [50.0; 3]].concat());
     }
 
     #[test]

@@ -373,6 +373,8 @@ pub mod state_files {
     pub const ADJACENCY: &str = "adjacency.state";
     /// HESS's novelty, potential and recent successes (`method = "hess"` only).
     pub const ACTIVE_EXPLORATION: &str = "active_exploration.state";
+    /// HLPS's GP kernel and its optimiser (`method = "hlps"` only).
+    pub const SUBGOAL_GP: &str = "subgoal_gp.state";
     /// The flat SAC's networks, targets, temperature, optimisers, RNG and update count.
     pub const SAC: &str = "sac.state";
     /// The flat SAC's replay buffer.
@@ -394,7 +396,7 @@ pub mod state_files {
     pub const FLAT: [&str; 3] = [SAC, FLAT_REPLAY, LEARNER];
 
     /// The files a checkpoint of `method` holds: [`ALL`], then [`ADJACENCY`] for HRAC or
-    /// [`ACTIVE_EXPLORATION`] for HESS; [`FLAT`] for SAC.
+    /// [`ACTIVE_EXPLORATION`] for HESS or [`SUBGOAL_GP`] for HLPS; [`FLAT`] for SAC.
     pub fn of(method: csr_config::Method) -> Vec<&'static str> {
         if !method.is_hierarchical() {
             return FLAT.to_vec();
@@ -402,6 +404,7 @@ pub mod state_files {
         let own = match method {
             csr_config::Method::Hrac => Some(ADJACENCY),
             csr_config::Method::Hess => Some(ACTIVE_EXPLORATION),
+            csr_config::Method::Hlps => Some(SUBGOAL_GP),
             _ => None,
         };
         ALL.into_iter().chain(own).collect()
@@ -803,6 +806,73 @@ pub(crate) mod tests {
             saved.bundle().unwrap().candidates,
             restored.bundle().unwrap().candidates
         );
+    }
+
+    #[test]
+    fn hlps_trains_its_kernel_on_schedule_relabels_through_it_and_goes_on_exactly() {
+        let (mut config, shapes) = every_part_trains();
+        config.method = Method::Hlps;
+        let r = &mut config.representation;
+        (r.rec_coef, r.dyn_coef, r.nce_coef, r.stb_coef) = (0.0, 0.0, 0.0, 0.0);
+        r.slowness_coef = 1.0;
+        (config.exploration.rnd, config.exploration.count) = (false, false);
+        config.hlps.gp_every_episodes = 3;
+        config.hlps.gp_updates_per_round = 4;
+        config.hlps.gp_batch_size = 6;
+        config.hlps.gp_lr = 0.01;
+        let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
+        let initial = csr_agent::gp_smoothing::GpKernel::from_config(&config.hlps);
+        let kernel = |trainer: &Trainer| two_level(trainer).subgoals.gp.as_ref().unwrap().kernel();
+        for id in 0..4 {
+            saved.ingest(&episode(id)).unwrap();
+            let report = saved.train_round().unwrap();
+            let gp_round = report.losses.iter().any(|(key, _)| *key == "gp_loss");
+            assert_eq!(gp_round, id + 1 == 3, "a GP round after episode 3 only");
+            if id < 2 {
+                assert_eq!(kernel(&saved), initial, "no GP round before episode 3");
+            }
+        }
+        let trained = kernel(&saved);
+        assert_ne!(trained, initial, "four steps at lr 0.01 moved the kernel");
+        // The low level relabels through the new kernel, and the bundle carries it.
+        let two = two_level(&saved);
+        let states = &episode(9).observations;
+        assert_eq!(
+            two.low.subgoals.encode_trajectory(states).unwrap(),
+            two.subgoals
+                .subgoal_encoder()
+                .encode_trajectory(states)
+                .unwrap(),
+            "the low level's map is the trained one"
+        );
+        let before = two
+            .subgoals
+            .representation
+            .subgoal_encoder()
+            .with_smoothing(initial, config.hlps.window);
+        assert_ne!(
+            two.low.subgoals.encode_trajectory(states).unwrap(),
+            before.encode_trajectory(states).unwrap(),
+            "and not the initial kernel's"
+        );
+        let bundle = saved.bundle().unwrap();
+        let names: Vec<&str> = bundle.networks.iter().map(|n| n.name.as_str()).collect();
+        assert_eq!(names, networks::in_bundle(Method::Hlps));
+        let carried = bundle.network(networks::SUBGOAL_GP).unwrap();
+        assert_eq!(
+            csr_agent::gp_smoothing::GpKernel::from_bytes(carried).unwrap(),
+            trained
+        );
+        bundle.validate(&shapes).unwrap();
+
+        let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
+        assert_eq!(names, state_files::of(Method::Hlps));
+        let mut restored = restored_from(&saved, &config, shapes);
+        assert_eq!(kernel(&restored), trained);
+        // Episodes 5 and 6: a GP round at 6, from the restored Adam moments.
+        assert_go_on_alike(&mut saved, &mut restored, (4..6).map(episode));
+        assert_ne!(kernel(&saved), trained);
+        assert_eq!(kernel(&saved), kernel(&restored));
     }
 
     #[test]

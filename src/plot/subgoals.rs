@@ -223,8 +223,15 @@ impl Panel {
         let z = encoder.encode_rows(states)?;
         let state = checkpoint::read_state(folder)?;
         let run = run_name(folder);
+        // HLPS's coordinates read the states before each one; a grid of states has none, so
+        // its panel is phi before the GP, and says so.
+        let before_gp = if config.method == csr_config::Method::Hlps {
+            ", phi before the GP"
+        } else {
+            ""
+        };
         Ok(Self {
-            title: format!("{run} at {}k steps", state.env_steps / 1000),
+            title: format!("{run} at {}k steps{before_gp}", state.env_steps / 1000),
             z,
             r2_to_xy: None,
         })

@@ -10,7 +10,7 @@
 //! }
 //! ```
 //! then broadcast [`Representation::causal_encoder_bytes`] to actors and refresh the visit
-//! counts ([`crate::counts::VisitCounts::refresh`] with [`Representation::embed_visited`]).
+//! counts ([`crate::counts::VisitCounts::refresh`] with [`EpisodeStore::embed_visited`]).
 //!
 //! # Decisions where the paper is silent
 //! - `phi_{c,old}` of eq. (9) is a frozen copy of `phi_c` taken by
@@ -57,16 +57,13 @@ use serde::{Deserialize, Serialize};
 use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, SlownessBatch, StateRef, TransitionBatch};
-use crate::subgoal_space::{self, SubgoalEncoder};
+use crate::subgoal_space::SubgoalEncoder;
 use crate::{AgentError, loss, state, weights};
 pub(crate) use encoder::{row_count, tensor};
 use stack::{Block, RowStack};
 
 /// Anchors ranked by their InfoNCE loss to pick the priority set of eq. (9).
 pub const PRIORITY_CANDIDATES: usize = 4096;
-
-/// Rows per encoder pass when embedding many states.
-const EMBED_CHUNK: usize = 8192;
 
 /// The latent of a batch of states.
 #[derive(Debug, Clone)]
@@ -641,29 +638,18 @@ impl Representation {
     }
 
     /// The subgoal-space coordinates of row-major observations ([`crate::subgoal_space`]):
-    /// `phi_c(s)`, or the robot's xy with `subgoal_space = "xy"`.
+    /// `phi_c(s)`, or the robot's xy with `subgoal_space = "xy"`. This is the representation's
+    /// own map: HLPS reads it through a GP that lives beside the representation (the
+    /// learner's `SubgoalLearner::subgoal_encoder` adds it), so HLPS's coordinates never come
+    /// from here.
     pub fn encode_subgoals(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
         self.subgoal_encoder().encode(obs)
     }
 
-    /// A snapshot of [`Representation::encode_subgoals`] as it is now, detached from training.
+    /// A snapshot of [`Representation::encode_subgoals`] as it is now, detached from training
+    /// (without HLPS's GP, as that function).
     pub fn subgoal_encoder(&self) -> SubgoalEncoder {
         SubgoalEncoder::new(self.config.subgoal_space, self.encoders.causal.valid())
-    }
-
-    /// The subgoal-space coordinates of every visited state of `store`
-    /// ([`EpisodeStore::visited_rows`]), for the [`crate::counts::VisitCounts::refresh`]
-    /// re-embedding.
-    pub fn embed_visited(&self, store: &EpisodeStore) -> Vec<f32> {
-        let phi_c = self.encoders.causal.valid();
-        store
-            .visited_rows()
-            .chunks(EMBED_CHUNK * self.obs_dim)
-            .flat_map(|rows| {
-                subgoal_space::encode(self.config.subgoal_space, &phi_c, rows)
-                    .expect("store rows have obs_dim")
-            })
-            .collect()
     }
 
     /// `phi_c`'s weights, for [`CausalEncoder::from_bytes`] on actors.

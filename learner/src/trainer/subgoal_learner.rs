@@ -14,9 +14,11 @@ use csr_agent::adjacency::Adjacency;
 use csr_agent::counts::VisitCounts;
 use csr_agent::device::flush_denormals;
 use csr_agent::episodes::EpisodeStore;
+use csr_agent::gp_smoothing::GpTrainer;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::state::TrainingRng;
+use csr_agent::subgoal_space::SubgoalEncoder;
 use csr_agent::td3::{Batch as Td3Batch, PolicyNet, Td3};
 use csr_config::Config;
 
@@ -42,6 +44,8 @@ pub(super) struct SubgoalWork {
     pub(super) novelty: bool,
     /// HESS: the stability coefficient of this round's representation updates.
     pub(super) stability_coef: Option<f32>,
+    /// HLPS: a round on the GP kernel's parameters.
+    pub(super) gp: bool,
 }
 
 /// What it did: the round report's share.
@@ -67,6 +71,8 @@ pub(super) struct SubgoalLearner {
     pub(super) adjacency: Option<Adjacency>,
     /// HESS's novelty, potential and exploration probability (`method = "hess"` only).
     pub(super) active: Option<ActiveExploration>,
+    /// HLPS's GP kernel over the subgoal space and its optimiser (`method = "hlps"` only).
+    pub(super) gp: Option<GpTrainer>,
     pub(super) store: EpisodeStore,
     /// The segment layout the high-level replay keeps, when the correction or the recomputed
     /// intrinsic reward needs it.
@@ -110,12 +116,25 @@ impl SubgoalLearner {
         if work.adjacency {
             self.update_adjacency(&mut round)?;
         }
+        if work.gp && self.gp.is_some() && !self.store.is_empty() {
+            self.update_gp(config, &mut round)?;
+        }
         // After a representation round too, so that candidates and phi come from one map.
         let refresh = work.novelty || round.representation_updated;
         if self.active.is_some() && refresh && self.representation.updates() > 0 {
             self.refresh_novelty(config, &mut round)?;
         }
         Ok(round)
+    }
+
+    /// The map from states to subgoal coordinates as it is now: `phi_c` of the
+    /// representation, read through HLPS's GP where the method has one.
+    pub(super) fn subgoal_encoder(&self) -> SubgoalEncoder {
+        let encoder = self.representation.subgoal_encoder();
+        match &self.gp {
+            Some(gp) => encoder.with_smoothing(gp.kernel(), gp.window()),
+            None => encoder,
+        }
     }
 
     /// Line 17: `updates` high-level TD3 updates, each batch's intrinsic reward recomputed and
@@ -232,10 +251,10 @@ impl SubgoalLearner {
             mean.push_to(key, &mut round.losses);
         }
         let exploration = &config.exploration;
-        let (representation, store) = (&self.representation, &self.store);
+        let (encoder, store) = (self.subgoal_encoder(), &self.store);
         self.counts
             .refresh(exploration.count_staleness, exploration.count_decay, || {
-                representation.embed_visited(store)
+                store.embed_visited(&encoder)
             });
         round.representation_updated = true;
         self.subgoal_stats.drain_into(&mut round.diagnostics);
@@ -320,6 +339,43 @@ impl SubgoalLearner {
             ("hess_cells", active.cells() as f32),
             ("hess_probability", active.probability()),
             ("hess_potential", active.total_potential()),
+        ]);
+        Ok(())
+    }
+
+    /// HLPS's GP round: `hlps.gp_updates_per_round` Adam steps on the kernel's parameters,
+    /// `phi` fixed, each on `hlps.gp_batch_size` slowness triplets of the store
+    /// ([`csr_agent::gp_smoothing`]).
+    fn update_gp(&mut self, config: &Config, round: &mut SubgoalRound) -> Result<(), AgentError> {
+        let (hlps, od) = (&config.hlps, self.obs_dim);
+        let offset = config.hierarchy.subgoal_interval;
+        let margin = config.representation.slowness_margin;
+        let mut mean = Mean::default();
+        for _ in 0..hlps.gp_updates_per_round {
+            let Some(triplets) =
+                self.store
+                    .sample_slowness(hlps.gp_batch_size, offset, &mut self.rng)
+            else {
+                break;
+            };
+            // s_t, s_t+1, s_t again, s_t+H: the four stacks of HLPS's GP step
+            let states = [
+                &triplets.states[..],
+                &triplets.next_states,
+                &triplets.states,
+                &triplets.far_states,
+            ]
+            .concat();
+            let phi = self.representation.encode_causal(&states)?;
+            let gp = self.gp.as_mut().expect("HLPS's GP round");
+            mean.add(gp.step(&states, &phi, od, margin)? as f32);
+        }
+        mean.push_to("gp_loss", &mut round.losses);
+        let kernel = self.gp.as_ref().expect("HLPS's GP round").kernel();
+        round.diagnostics.extend([
+            ("gp_log_signal", kernel.log_signal),
+            ("gp_log_length", kernel.log_length),
+            ("gp_log_noise", kernel.log_noise),
         ]);
         Ok(())
     }

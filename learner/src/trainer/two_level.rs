@@ -1,4 +1,4 @@
-//! The two levels of a hierarchical method (CSR, LESSON, HRAC): the low level's TD3 with its
+//! The two levels of a hierarchical method (CSR, LESSON, HRAC, HESS, HLPS): the low level's TD3 with its
 //! replay ([`LowLevelLearner`]) and everything of the subgoals ([`SubgoalLearner`]: the high
 //! level, the subgoal space, exploration), their per-episode update round, their networks and
 //! their share of a checkpoint.
@@ -9,6 +9,7 @@ use csr_agent::adjacency::Adjacency;
 use csr_agent::counts::{CountSnapshot, VisitCounts};
 use csr_agent::device::Backend;
 use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
+use csr_agent::gp_smoothing::GpTrainer;
 use csr_agent::networks;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
@@ -105,56 +106,58 @@ impl TwoLevel {
             backend,
             seed + 2,
         );
+        let subgoals = SubgoalLearner {
+            obs_dim: obs,
+            td3: Td3::new(
+                obs + goal,
+                ActionBounds::symmetric(sub, range),
+                &config.td3,
+                backend,
+                seed + 1,
+            )
+            .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
+            batch: Batch::new(&high_spec),
+            replay: ReplayBuffer::new(high_spec),
+            representation,
+            rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
+            counts: VisitCounts::new(sub, config.exploration.count_cell_size),
+            adjacency: (config.method == Method::Hrac).then(|| {
+                Adjacency::new(
+                    &config.adjacency,
+                    sub,
+                    config.hierarchy.subgoal_interval,
+                    backend,
+                    seed + 6,
+                )
+            }),
+            active: (config.method == Method::Hess).then(|| {
+                ActiveExploration::new(
+                    sub,
+                    config.exploration.count_cell_size,
+                    config.hess.success_window_episodes,
+                )
+            }),
+            gp: (config.method == Method::Hlps).then(|| GpTrainer::new(&config.hlps)),
+            store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
+            segment,
+            recompute_intrinsic,
+            correction,
+            hindsight,
+            subgoal_stats: SubgoalStats::default(),
+            observes_xy: shapes
+                .task
+                .parse::<TaskName>()
+                .is_ok_and(|task| task.maze().is_some()),
+            rng: TrainingRng::seed_from_u64(seed + 4),
+        };
         Ok(Self {
             low: LowLevelLearner {
                 td3: low_td3,
                 replay: ReplayBuffer::new(low_spec),
-                subgoals: representation.subgoal_encoder(),
+                subgoals: subgoals.subgoal_encoder(),
                 rng: TrainingRng::seed_from_u64(seed + 5),
             },
-            subgoals: SubgoalLearner {
-                obs_dim: obs,
-                td3: Td3::new(
-                    obs + goal,
-                    ActionBounds::symmetric(sub, range),
-                    &config.td3,
-                    backend,
-                    seed + 1,
-                )
-                .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
-                batch: Batch::new(&high_spec),
-                replay: ReplayBuffer::new(high_spec),
-                representation,
-                rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
-                counts: VisitCounts::new(sub, config.exploration.count_cell_size),
-                adjacency: (config.method == Method::Hrac).then(|| {
-                    Adjacency::new(
-                        &config.adjacency,
-                        sub,
-                        config.hierarchy.subgoal_interval,
-                        backend,
-                        seed + 6,
-                    )
-                }),
-                active: (config.method == Method::Hess).then(|| {
-                    ActiveExploration::new(
-                        sub,
-                        config.exploration.count_cell_size,
-                        config.hess.success_window_episodes,
-                    )
-                }),
-                store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
-                segment,
-                recompute_intrinsic,
-                correction,
-                hindsight,
-                subgoal_stats: SubgoalStats::default(),
-                observes_xy: shapes
-                    .task
-                    .parse::<TaskName>()
-                    .is_ok_and(|task| task.maze().is_some()),
-                rng: TrainingRng::seed_from_u64(seed + 4),
-            },
+            subgoals,
             high_schedule: HighLevelSchedule::default(),
         })
     }
@@ -183,8 +186,8 @@ impl TwoLevel {
         };
         push_high_level(episode, &rule, &mut upper.rng, &mut upper.replay);
         let z = upper
-            .representation
-            .encode_subgoals(&episode.observations)?;
+            .subgoal_encoder()
+            .encode_trajectory(&episode.observations)?;
         let dim = shapes.subgoal_dim;
         upper.counts.record_rows(&z[dim..]);
         if let Some(adjacency) = &mut upper.adjacency {
@@ -223,6 +226,8 @@ impl TwoLevel {
                 && episodes.is_multiple_of(config.adjacency.update_every_episodes),
             novelty: self.subgoals.active.is_some()
                 && episodes.is_multiple_of(config.hess.novelty_every_episodes),
+            gp: self.subgoals.gp.is_some()
+                && episodes.is_multiple_of(config.hlps.gp_every_episodes),
             stability_coef: (config.method == Method::Hess).then_some(
                 if episodes > config.hess.late_stability_after_episodes {
                     config.hess.late_stb_coef
@@ -252,8 +257,8 @@ impl TwoLevel {
         let (mut losses, round) = (low_losses?, round?);
         losses.extend(round.losses);
         // The hand-over: what the next round's two sides see of each other.
-        if round.representation_updated {
-            self.low.subgoals = self.subgoals.representation.subgoal_encoder();
+        if round.representation_updated || work.gp {
+            self.low.subgoals = self.subgoals.subgoal_encoder();
         }
         if let Some((_, low_policy)) = &mut self.subgoals.correction
             && low_updates > 0
@@ -270,11 +275,11 @@ impl TwoLevel {
         })
     }
 
-    /// The networks actors run, by name, in [`networks::IN_BUNDLE`]'s order: the one list of
+    /// The networks actors run, by name, in [`networks::in_bundle`]'s order: the one list of
     /// what a bundle carries (a checkpoint stores the same ones).
     pub(super) fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         let subgoals = &self.subgoals;
-        Ok(vec![
+        let mut bundle = vec![
             (networks::LOW_ACTOR, self.low.td3.actor_bytes()?),
             (networks::HIGH_ACTOR, subgoals.td3.actor_bytes()?),
             (
@@ -283,7 +288,11 @@ impl TwoLevel {
             ),
             (networks::RND_PREDICTOR, subgoals.rnd.predictor_bytes()?),
             (networks::RND_TARGET, subgoals.rnd.target_bytes()?),
-        ])
+        ];
+        if let Some(gp) = &subgoals.gp {
+            bundle.push((networks::SUBGOAL_GP, gp.kernel().to_bytes()?));
+        }
+        Ok(bundle)
     }
 
     /// The visit counts, in their wire form.
@@ -367,6 +376,9 @@ impl TwoLevel {
         if let Some(active) = &self.subgoals.active {
             files.push((state_files::ACTIVE_EXPLORATION, active.state_bytes()?));
         }
+        if let Some(gp) = &self.subgoals.gp {
+            files.push((state_files::SUBGOAL_GP, gp.state_bytes()?));
+        }
         Ok(files)
     }
 
@@ -413,6 +425,10 @@ impl TwoLevel {
             )
             .map_err(at(ACTIVE_EXPLORATION))?;
         }
+        if let Some(gp) = &mut self.subgoals.gp {
+            *gp = GpTrainer::from_state_bytes(&config.hlps, &file(SUBGOAL_GP))
+                .map_err(at(SUBGOAL_GP))?;
+        }
         self.low.replay =
             replay(file(LOW_REPLAY), &self.low.replay.spec().clone()).map_err(at(LOW_REPLAY))?;
         self.subgoals.replay = replay(file(HIGH_REPLAY), &self.subgoals.replay.spec().clone())
@@ -440,7 +456,7 @@ impl TwoLevel {
         self.subgoals.counts = VisitCounts::new(dim, cell_size);
         self.subgoals.counts.merge(&saved.counts);
         // What each side keeps of the other, as at the end of the saved round.
-        self.low.subgoals = self.subgoals.representation.subgoal_encoder();
+        self.low.subgoals = self.subgoals.subgoal_encoder();
         if let Some((_, low_policy)) = &mut self.subgoals.correction {
             *low_policy = low_policy_copy(&self.low.td3).map_err(at(LOW_TD3))?;
         }
