@@ -913,7 +913,7 @@ pub(crate) mod tests {
                     .step_by(H)
                     .flat_map(|t| e.observations[t * 4..(t + 1) * 4].to_vec())
                     .collect();
-                upper.representation.encode_subgoals(&rows).unwrap()
+                upper.subgoal_encoder().encode(&rows).unwrap()
             })
             .collect();
         assert_eq!(per_episode.iter().map(Vec::len).collect::<Vec<_>>(), [6, 4]);

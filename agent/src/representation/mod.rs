@@ -637,17 +637,11 @@ impl Representation {
         self.encoders.causal.valid().encode_rows(obs)
     }
 
-    /// The subgoal-space coordinates of row-major observations ([`crate::subgoal_space`]):
-    /// `phi_c(s)`, or the robot's xy with `subgoal_space = "xy"`. This is the representation's
-    /// own map: HLPS reads it through a GP that lives beside the representation (the
-    /// learner's `SubgoalLearner::subgoal_encoder` adds it), so HLPS's coordinates never come
-    /// from here.
-    pub fn encode_subgoals(&self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
-        self.subgoal_encoder().encode(obs)
-    }
-
-    /// A snapshot of [`Representation::encode_subgoals`] as it is now, detached from training
-    /// (without HLPS's GP, as that function).
+    /// The representation's map from states to subgoal coordinates as it is now, detached
+    /// from training ([`crate::subgoal_space`]): `phi_c(s)`, or the robot's xy with
+    /// `subgoal_space = "xy"`. HLPS reads it through a GP that lives beside the representation
+    /// (the learner's `SubgoalLearner::subgoal_encoder` adds it), so HLPS's coordinates never
+    /// come from here alone.
     pub fn subgoal_encoder(&self) -> SubgoalEncoder {
         SubgoalEncoder::new(self.config.subgoal_space, self.encoders.causal.valid())
     }

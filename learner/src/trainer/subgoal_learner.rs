@@ -149,25 +149,26 @@ impl SubgoalLearner {
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
         let (mut intrinsic, mut adjacency_penalty) = (Mean::default(), Mean::default());
         let mut relabelled = 0;
+        // The representation does not change during these updates.
+        let encoder = self.subgoal_encoder();
         for _ in 0..updates {
             self.replay
                 .sample_into(batch_size, &mut self.rng, &mut self.batch)
                 .expect("the buffer is not empty");
             if let (true, Some(segment)) = (self.recompute_intrinsic, &self.segment) {
-                let (representation, rnd) = (&self.representation, &self.rnd);
+                let rnd = &self.rnd;
                 intrinsic.add(intrinsic::add_recomputed(
                     &mut self.batch,
                     segment,
                     config.exploration.intrinsic_reward_scale,
-                    |states| representation.encode_subgoals(states),
+                    |states| encoder.encode(states),
                     |z| rnd.intrinsic_reward(z),
                 )?);
             }
             if let Some((correction, low_policy)) = &self.correction {
-                let representation = &self.representation;
                 relabelled += correction.relabel(
                     &mut self.batch,
-                    |states| representation.encode_subgoals(states),
+                    |states| encoder.encode(states),
                     |inputs| low_policy.act(inputs),
                     &mut self.rng,
                 )?;
@@ -183,11 +184,11 @@ impl SubgoalLearner {
             let losses = match &self.adjacency {
                 Some(adjacency) if adjacency.trained() => {
                     // HRAC: subgoals psi puts beyond k steps of phi(s) cost the actor.
-                    let (representation, obs_dim) = (&self.representation, self.obs_dim);
+                    let (encoder, obs_dim) = (&encoder, self.obs_dim);
                     let term = |subgoals| {
                         let width = b.obs.len() / b.reward.len();
                         let states = states_of(&b.obs, width, obs_dim);
-                        adjacency.penalty(&representation.encode_subgoals(&states)?, subgoals)
+                        adjacency.penalty(&encoder.encode(&states)?, subgoals)
                     };
                     self.td3.update_with_actor_term(&batch, Some(&term))?
                 }
@@ -322,7 +323,7 @@ impl SubgoalLearner {
         // A few large passes over all of them (as many rows as the visit counts' re-embedding
         // takes at once), then each episode's rows.
         let dim = config.subgoal_dim();
-        let encoder = self.representation.subgoal_encoder();
+        let encoder = self.subgoal_encoder();
         let mut z = Vec::with_capacity(rows.len() / obs_dim * dim);
         for chunk in rows.chunks(NOVELTY_CHUNK * obs_dim) {
             z.extend(encoder.encode(chunk)?);
@@ -384,11 +385,10 @@ impl SubgoalLearner {
     fn update_rnd(&mut self, config: &Config, round: &mut SubgoalRound) -> Result<(), AgentError> {
         let mut mean = Mean::default();
         let batch_size = config.representation.batch_size;
+        let encoder = self.subgoal_encoder();
         for _ in 0..config.exploration.rnd_updates_per_round {
             let states = self.store.sample_transitions(batch_size, &mut self.rng);
-            let z = self
-                .representation
-                .encode_subgoals(&states.next_observations)?;
+            let z = encoder.encode(&states.next_observations)?;
             mean.add(self.rnd.update(&z)?);
         }
         mean.push_to("rnd_loss", &mut round.losses);
