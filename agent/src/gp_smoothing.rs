@@ -62,10 +62,8 @@ struct KernelWeights {
 impl KernelWeights {
     /// One fixed parameter id, so that equal kernels give equal bytes.
     fn of(values: [f32; 3]) -> Self {
-        let device = Backend::Flex.device();
-        let tensor = Tensor::from_data(TensorData::from(values), &device);
         Self {
-            log_params: Param::initialized(ParamId::from(0), tensor),
+            log_params: Param::initialized(ParamId::from(0), vector3(values)),
         }
     }
 }
@@ -213,16 +211,18 @@ impl GpKernel {
             .collect())
     }
 
-    /// The subgoal coordinates of `sequences` sequences of `len` consecutive states each
-    /// (`states` `[sequences, len, obs_dim]`, `phi` their `phi` values `[sequences, len,
-    /// dim]`): at every position the posterior mean at that state given it and the `window -
-    /// 1` before it in its sequence, the sequence's first state (and its `phi`) standing in for
-    /// positions before its start. Row-major `[sequences, len, dim]`.
+    /// The subgoal coordinates at positions `from..len` of sequences of `len` consecutive
+    /// states each (`states` `[sequences, len, obs_dim]`, `phi` their `phi` values
+    /// `[sequences, len, dim]`): at each position the posterior mean at that state given it
+    /// and the `window - 1` before it in its sequence, the sequence's first state (and its
+    /// `phi`) standing in for positions before its start. Row-major `[sequences, len - from,
+    /// dim]`.
     pub fn smooth_sequences(
         self,
         states: &[f32],
         phi: &[f32],
         len: usize,
+        from: usize,
         obs_dim: usize,
         window: usize,
     ) -> Result<Vec<f32>, AgentError> {
@@ -230,7 +230,7 @@ impl GpKernel {
         let mut out = Vec::with_capacity(phi.len());
         let (mut window_states, mut window_phi) = (Vec::new(), Vec::new());
         for (seq_states, seq_phi) in states.chunks(len * obs_dim).zip(phi.chunks(len * dim)) {
-            for p in 0..len {
+            for p in from..len {
                 window_states.clear();
                 window_phi.clear();
                 for back in (0..window).rev() {
@@ -329,6 +329,17 @@ impl GpKernel {
     }
 }
 
+/// Three numbers as a tensor on the host, for [`FusedAdam`]'s step and state.
+fn vector3(values: [f32; 3]) -> Tensor<1> {
+    Tensor::from_data(TensorData::from(values), &Backend::Flex.device())
+}
+
+/// The inverse of [`vector3`].
+fn array3(tensor: &Tensor<1>) -> [f32; 3] {
+    let values: Vec<f32> = tensor.to_data().try_into_vec().expect("f32 values");
+    [values[0], values[1], values[2]]
+}
+
 /// The clamps of `[log gamma^2, log l, log sigma^2]`.
 fn ranges(config: &HlpsConfig) -> [[f32; 2]; 3] {
     [
@@ -389,19 +400,18 @@ impl GpTrainer {
         if !loss.is_finite() || gradient.iter().any(|g| !g.is_finite()) {
             return Ok(loss);
         }
-        let device = Backend::Flex.device();
-        let vector = |v: [f32; 3]| Tensor::<1>::from_data(TensorData::from(v), &device);
-        let grad = gradient.map(|g| g as f32);
         let (param, state) = FusedAdam::default().step(
             self.config.gp_lr,
-            vector(self.kernel.to_array()),
-            vector(grad),
+            vector3(self.kernel.to_array()),
+            vector3(gradient.map(|g| g as f32)),
             self.adam.take(),
         );
         self.adam = state;
-        let values: Vec<f32> = param.into_data().try_into_vec().expect("f32 parameters");
         let mut clamped = [0.0; 3];
-        for ((out, value), [low, high]) in clamped.iter_mut().zip(values).zip(ranges(&self.config))
+        for ((out, value), [low, high]) in clamped
+            .iter_mut()
+            .zip(array3(&param))
+            .zip(ranges(&self.config))
         {
             *out = value.clamp(low, high);
         }
@@ -411,30 +421,24 @@ impl GpTrainer {
 
     /// Everything a resumed run needs to go on as this one would.
     pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
-        let three = |t: &Tensor<1>| -> [f32; 3] {
-            let v: Vec<f32> = t.to_data().try_into_vec().expect("f32 moments");
-            [v[0], v[1], v[2]]
-        };
         crate::state::encode(&GpTrainerState {
             kernel: self.kernel.to_array(),
             adam: self
                 .adam
                 .as_ref()
-                .map(|s| (s.time as u64, three(&s.moment_1), three(&s.moment_2))),
+                .map(|s| (s.time as u64, array3(&s.moment_1), array3(&s.moment_2))),
         })
     }
 
     /// A trainer of `config` in the state that [`GpTrainer::state_bytes`] wrote.
     pub fn from_state_bytes(config: &HlpsConfig, bytes: &[u8]) -> Result<Self, AgentError> {
         let saved: GpTrainerState = crate::state::decode(bytes, "GP kernel state")?;
-        let device = Backend::Flex.device();
-        let vector = |v: [f32; 3]| Tensor::<1>::from_data(TensorData::from(v), &device);
         Ok(Self {
             kernel: GpKernel::from_array(saved.kernel)?,
             adam: saved.adam.map(|(time, m, v)| FusedAdamState {
                 time: time as usize,
-                moment_1: vector(m),
-                moment_2: vector(v),
+                moment_1: vector3(m),
+                moment_2: vector3(v),
             }),
             config: config.clone(),
         })
@@ -495,7 +499,7 @@ mod tests {
         let k = kernel();
         let states = [0.0, 0.3, 0.9, 5.0, 5.5, 6.0];
         let phi = [1.0, 2.0, 4.0, -1.0, 0.0, 1.0];
-        let z = k.smooth_sequences(&states, &phi, 3, 1, 3).unwrap();
+        let z = k.smooth_sequences(&states, &phi, 3, 0, 1, 3).unwrap();
         let at = |w: [usize; 3], seq: usize| {
             let s: Vec<f32> = w.iter().map(|&i| states[seq * 3 + i]).collect();
             let p: Vec<f32> = w.iter().map(|&i| phi[seq * 3 + i]).collect();
@@ -514,7 +518,7 @@ mod tests {
         let (g, s) = (0.5f64.exp(), (-1.5f64).exp());
         assert!((f64::from(z[0]) - 3.0 * g / (3.0 * g + s)).abs() < 1e-5);
         // A window of one is phi shrunk alone.
-        let alone = k.smooth_sequences(&states, &phi, 3, 1, 1).unwrap();
+        let alone = k.smooth_sequences(&states, &phi, 3, 0, 1, 1).unwrap();
         assert!((f64::from(alone[2]) - 4.0 * g / (g + s)).abs() < 1e-5);
     }
 

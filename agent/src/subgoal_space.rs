@@ -82,7 +82,7 @@ impl SubgoalEncoder {
                 self.window()
             )));
         }
-        self.encode_sequences(obs, 1)
+        self.encode_sequences(obs, 1, 0)
     }
 
     /// `encode` without the GP: `phi_c(s)` or the xy of each row.
@@ -90,26 +90,38 @@ impl SubgoalEncoder {
         encode(self.space, &self.phi_c, obs)
     }
 
-    /// The coordinates of every position of sequences of `len` consecutive states of one
-    /// episode each (`states` row-major `[sequences, len, obs_dim]`), row-major
-    /// `[sequences, len, dim]`. With the GP each position reads the `window - 1` before it
-    /// within its sequence, the sequence's first state standing in before its start (so a
+    /// The coordinates of positions `from..len` of sequences of `len` consecutive states of
+    /// one episode each (`states` row-major `[sequences, len, obs_dim]`), row-major
+    /// `[sequences, len - from, dim]`. With the GP each position reads the `window - 1` before
+    /// it within its sequence, the sequence's first state standing in before its start (so a
     /// sequence should begin `window - 1` states before the first position that matters, or
     /// at its episode's start).
-    pub fn encode_sequences(&self, states: &[f32], len: usize) -> Result<Vec<f32>, AgentError> {
+    pub fn encode_sequences(
+        &self,
+        states: &[f32],
+        len: usize,
+        from: usize,
+    ) -> Result<Vec<f32>, AgentError> {
         let rows = row_count(states, self.obs_dim(), "observation")?;
-        if len == 0 || rows % len != 0 {
+        if len == 0 || rows % len != 0 || from >= len {
             return Err(AgentError::Shape(format!(
-                "{rows} states are no whole sequences of {len}"
+                "{rows} states are no whole sequences of {len} with positions from {from}"
             )));
         }
         let phi = self.unsmoothed(states)?;
-        Ok(match self.smoothing {
+        match self.smoothing {
             Some((kernel, window)) => {
-                kernel.smooth_sequences(states, &phi, len, self.obs_dim(), window)?
+                kernel.smooth_sequences(states, &phi, len, from, self.obs_dim(), window)
             }
-            None => phi,
-        })
+            None if from == 0 => Ok(phi),
+            None => {
+                let per_state = phi.len() / rows;
+                Ok(phi
+                    .chunks(len * per_state)
+                    .flat_map(|sequence| sequence[from * per_state..].iter().copied())
+                    .collect())
+            }
+        }
     }
 
     /// The coordinates of one episode's consecutive states from its start (row-major), each
@@ -119,7 +131,7 @@ impl SubgoalEncoder {
         if rows == 0 {
             return Ok(Vec::new());
         }
-        self.encode_sequences(obs, rows)
+        self.encode_sequences(obs, rows, 0)
     }
 }
 

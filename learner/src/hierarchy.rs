@@ -100,14 +100,15 @@ impl LowLevelBatch {
                 .extend_from_slice(&self.raw.obs[rows.clone()]);
             self.sequences.extend_from_slice(&self.raw.next_obs[rows]);
         }
-        let all = subgoals.encode_sequences(&self.sequences, len)?;
+        // only z_t and z_{t+1} of each sequence: its last two positions
+        let both = subgoals.encode_sequences(&self.sequences, len, window - 1)?;
         let k = self.subgoal_dim;
-        let at = |position: usize| -> Vec<f32> {
-            all.chunks(len * k)
-                .flat_map(|sequence| sequence[position * k..(position + 1) * k].iter().copied())
-                .collect()
-        };
-        Ok((at(window - 1), at(window)))
+        let (mut z, mut z_next) = (Vec::with_capacity(both.len() / 2), Vec::new());
+        for pair in both.chunks(2 * k) {
+            z.extend_from_slice(&pair[..k]);
+            z_next.extend_from_slice(&pair[k..]);
+        }
+        Ok((z, z_next))
     }
 
     /// The sampled batch as TD3 sees it.

@@ -294,26 +294,22 @@ impl ReplayBuffer {
     pub fn states_before(&self, slot: usize, back: usize, out: &mut Vec<f32>) {
         assert!(slot < self.len, "slot {slot} of {} occupied", self.len);
         let cap = self.spec.capacity;
-        let mut chain = vec![slot];
-        while chain.len() <= back {
-            let at = *chain.last().expect("not empty");
-            // the slot written just before `at`, if there is one
-            let before = if self.len == cap || at > 0 {
-                (at + cap - 1) % cap
-            } else {
-                break;
-            };
+        let previous = |at: usize| (at + cap - 1) % cap;
+        // how many of the slots just before `slot` continue its episode
+        let (mut found, mut at) = (0, slot);
+        while found < back && (self.len == cap || at > 0) {
+            let before = previous(at);
             if before == slot || self.next_obs.row(before) != self.obs.row(at) {
                 break;
             }
-            chain.push(before);
+            (found, at) = (found + 1, before);
         }
-        let earliest = *chain.last().expect("not empty");
-        for _ in chain.len()..=back {
-            out.extend_from_slice(self.obs.row(earliest));
-        }
-        for &at in chain[1..].iter().rev() {
+        // `at` is now the earliest of them (or `slot` itself)
+        for _ in found..back {
             out.extend_from_slice(self.obs.row(at));
+        }
+        for k in 0..found {
+            out.extend_from_slice(self.obs.row((at + k) % cap));
         }
     }
 

@@ -725,11 +725,17 @@ pub(crate) mod tests {
     /// [`every_part_trains`] as HESS: the slowness and stability terms alone, neither RND nor
     /// eq. (13)'s counts.
     fn hess_run() -> (Config, Shapes) {
+        slowness_run(Method::Hess, 0.001)
+    }
+
+    /// [`every_part_trains`] as a method of LESSON's slowness space (`method`, with
+    /// `stb_coef` for its stability term): neither CSR's terms nor RND nor eq. (13)'s counts.
+    fn slowness_run(method: Method, stb_coef: f32) -> (Config, Shapes) {
         let (mut config, shapes) = every_part_trains();
-        config.method = Method::Hess;
+        config.method = method;
         let r = &mut config.representation;
         (r.rec_coef, r.dyn_coef, r.nce_coef) = (0.0, 0.0, 0.0);
-        (r.slowness_coef, r.stb_coef) = (1.0, 0.001);
+        (r.slowness_coef, r.stb_coef) = (1.0, stb_coef);
         (config.exploration.rnd, config.exploration.count) = (false, false);
         (config, shapes)
     }
@@ -810,12 +816,7 @@ pub(crate) mod tests {
 
     #[test]
     fn hlps_trains_its_kernel_on_schedule_relabels_through_it_and_goes_on_exactly() {
-        let (mut config, shapes) = every_part_trains();
-        config.method = Method::Hlps;
-        let r = &mut config.representation;
-        (r.rec_coef, r.dyn_coef, r.nce_coef, r.stb_coef) = (0.0, 0.0, 0.0, 0.0);
-        r.slowness_coef = 1.0;
-        (config.exploration.rnd, config.exploration.count) = (false, false);
+        let (mut config, shapes) = slowness_run(Method::Hlps, 0.0);
         config.hlps.gp_every_episodes = 3;
         config.hlps.gp_updates_per_round = 4;
         config.hlps.gp_batch_size = 6;
