@@ -233,14 +233,24 @@ pub fn random_store(obs: usize, act: usize, rng: &mut StdRng) -> EpisodeStore {
 }
 
 /// CSR representation updates per second on `backend`: one Adam step on `L_repr` (eq. 10, all
-/// terms on, Table II/III sizes and batch) over a store of 20 random 500-step episodes of `obs`
-/// observation and `act` action numbers; sampling the batch is included, as in the learner.
-/// 3 warm-up steps, then `n` timed ones.
-pub fn representation_updates_per_sec(backend: Backend, obs: usize, act: usize, n: usize) -> f64 {
+/// terms on, Table II/III sizes and batch, `representation.nce_negative_pool` =
+/// `negative_pool`) over a store of 20 random 500-step episodes of `obs` observation and `act`
+/// action numbers; sampling the batch is included, as in the learner. 3 warm-up steps, then
+/// `n` timed ones.
+pub fn representation_updates_per_sec(
+    backend: Backend,
+    obs: usize,
+    act: usize,
+    negative_pool: usize,
+    n: usize,
+) -> f64 {
     const WINDOW: usize = 20;
     let mut rng = StdRng::seed_from_u64(2);
     let store = random_store(obs, act, &mut rng);
-    let config = RepresentationConfig::default();
+    let config = RepresentationConfig {
+        nce_negative_pool: negative_pool,
+        ..RepresentationConfig::default()
+    };
     let mut representation = Representation::new(&config, WINDOW, obs, act, backend, 3);
     representation
         .begin_round(&store, &mut rng)
@@ -274,7 +284,7 @@ mod tests {
             let shape = Td3BenchShape::default();
             let u = td3_updates_per_sec(backend, shape, 200);
             let a = policy_act_micros(backend, shape, 2000);
-            let r = representation_updates_per_sec(backend, 29, 8, 10);
+            let r = representation_updates_per_sec(backend, 29, 8, 0, 10);
             println!(
                 "{backend}: {u:.1} TD3 updates/s, {a:.1} µs per policy act, \
                  {r:.1} representation updates/s"

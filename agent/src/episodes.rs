@@ -13,7 +13,12 @@
 //!   uniform over all states of the store, redrawing any state adjacent to the anchor (same
 //!   episode and `|j - k| < H`). Negatives are thus uniform over all non-adjacent states:
 //!   mostly other episodes, plus the far states of the anchor's own episode in proportion to
-//!   their number, as the paper's "drawn from the entire interaction dataset" says.
+//!   their number, as the paper's "drawn from the entire interaction dataset" says. With a
+//!   shared pool (`representation.nce_negative_pool` > 0) the batch first draws that many
+//!   states uniformly from the store, and each anchor draws its negatives from the pool,
+//!   redrawing pool states adjacent to it: each negative is still a uniform non-adjacent
+//!   state, but the anchors of one batch share them, so `phi_c` encodes the pool once instead
+//!   of `batch * num_negatives` states (see [`EpisodeStore::sample_contrastive`]).
 //! - The start set `S_start`: `s_{i,j}` for every episode `i` and `j < H`.
 //! - The priority set `S_prio` is built by [`crate::representation::Representation::begin_round`]
 //!   from [`EpisodeStore::sample_contrastive`] candidates; see there.
@@ -28,6 +33,9 @@ use crate::{AgentError, state};
 
 /// Rows per encoder pass when embedding many states.
 const EMBED_CHUNK: usize = 8192;
+
+/// Pool draws an anchor tries for a non-adjacent negative before drawing from the whole store.
+pub const POOL_TRIES: usize = 32;
 
 /// One finished episode: `T + 1` observations `s_0..s_T` and the `T` actions between them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -81,8 +89,11 @@ pub struct ContrastiveBatch {
     pub anchors: Vec<f32>,
     /// Positives `S_p`, `[batch * num_positives, obs_dim]`, anchor-major.
     pub positives: Vec<f32>,
-    /// Negatives `S_n`, `[batch * num_negatives, obs_dim]`, anchor-major.
+    /// The distinct negative states drawn, `[rows, obs_dim]`: one per anchor and draw
+    /// (`batch * num_negatives` rows), or the batch's shared pool.
     pub negatives: Vec<f32>,
+    /// `S_n` of each anchor as rows of `negatives`, `[batch * num_negatives]`, anchor-major.
+    pub negative_rows: Vec<u32>,
     /// Positives per anchor.
     pub num_positives: usize,
     /// Negatives per anchor.
@@ -333,7 +344,10 @@ impl EpisodeStore {
     }
 
     /// `n` anchors with `num_positives` positives and `num_negatives` negatives each, drawn as
-    /// the module docs describe, with adjacency window `window` (`H`).
+    /// the module docs describe, with adjacency window `window` (`H`). `negative_pool` 0 draws
+    /// every negative from the whole store; more draws that many states once and each anchor's
+    /// negatives from them (an anchor that finds no non-adjacent pool state in
+    /// [`POOL_TRIES`] tries draws that negative from the whole store, adding it to the pool).
     ///
     /// Returns `None` when the store holds fewer than two episodes (negatives might not exist).
     ///
@@ -344,6 +358,7 @@ impl EpisodeStore {
         n: usize,
         num_positives: usize,
         num_negatives: usize,
+        negative_pool: usize,
         window: usize,
         rng: &mut impl Rng,
     ) -> Option<ContrastiveBatch> {
@@ -356,11 +371,15 @@ impl EpisodeStore {
             anchor_refs: Vec::with_capacity(n),
             anchors: Vec::with_capacity(n * o),
             positives: Vec::with_capacity(n * num_positives * o),
-            negatives: Vec::with_capacity(n * num_negatives * o),
+            negatives: Vec::new(),
+            negative_rows: Vec::with_capacity(n * num_negatives),
             num_positives,
             num_negatives,
         };
         let total_states = self.state_ends.last().copied().unwrap_or(0);
+        let draw_state = |rng: &mut _| self.state_at(Rng::random_range(rng, 0..total_states));
+        // the negative states drawn: the pool, then those drawn from the whole store
+        let mut drawn: Vec<StateRef> = (0..negative_pool).map(|_| draw_state(rng)).collect();
         for _ in 0..n {
             let anchor = self.sample_transition_start(rng);
             let episode = &self.episodes[(anchor.episode - self.first_id) as usize];
@@ -382,20 +401,32 @@ impl EpisodeStore {
                     .positives
                     .extend_from_slice(&episode.observations[k * o..(k + 1) * o]);
             }
-            // negatives: uniform over all states, rejecting those adjacent to the anchor
+            // negatives: uniform over the pool or over all states, rejecting those adjacent to
+            // the anchor
+            let nonadjacent =
+                |s: &StateRef| s.episode != anchor.episode || s.step.abs_diff(j) >= window;
             for _ in 0..num_negatives {
-                let negative = loop {
-                    let s = self.state_at(rng.random_range(0..total_states));
-                    if s.episode != anchor.episode || s.step.abs_diff(j) >= window {
-                        break s;
-                    }
-                };
-                batch.negatives.extend_from_slice(
-                    self.state(negative)
-                        .expect("a sampled state is held by the store"),
-                );
+                let from_pool = (negative_pool > 0)
+                    .then(|| {
+                        (0..POOL_TRIES)
+                            .map(|_| rng.random_range(0..negative_pool))
+                            .find(|&row| nonadjacent(&drawn[row]))
+                    })
+                    .flatten();
+                let row = from_pool.unwrap_or_else(|| {
+                    let negative = loop {
+                        let s = draw_state(rng);
+                        if nonadjacent(&s) {
+                            break s;
+                        }
+                    };
+                    drawn.push(negative);
+                    drawn.len() - 1
+                });
+                batch.negative_rows.push(row as u32);
             }
         }
+        batch.negatives = self.rows(&drawn);
         Some(batch)
     }
 

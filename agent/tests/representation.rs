@@ -3,7 +3,7 @@
 
 use burn::tensor::{Tensor, TensorData};
 use csr_agent::device::Backend;
-use csr_agent::episodes::{Episode, EpisodeStore, StateRef};
+use csr_agent::episodes::{ContrastiveBatch, Episode, EpisodeStore, StateRef};
 use csr_agent::loss;
 use csr_agent::representation::{
     CausalEncoder, Decoder, LatentDynamics, NonCausalEncoder, ReprLosses, Representation,
@@ -393,7 +393,7 @@ fn causal_encoder_bytes_round_trip_to_an_actor_encoder() {
 fn contrastive_samples_respect_adjacency() {
     let store = store(3, 40, 11);
     let mut rng = StdRng::seed_from_u64(12);
-    let batch = store.sample_contrastive(200, 3, 6, H, &mut rng).unwrap();
+    let batch = store.sample_contrastive(200, 3, 6, 0, H, &mut rng).unwrap();
     let locate = |row: &[f32]| locate(&store, row);
     let mut same_episode_negatives = 0;
     for (i, anchor) in batch.anchor_refs.iter().enumerate() {
@@ -406,8 +406,8 @@ fn contrastive_samples_respect_adjacency() {
                 "{p:?} {anchor:?}"
             );
         }
-        for row in batch.negatives[i * 6 * OBS..(i + 1) * 6 * OBS].chunks(OBS) {
-            let n = locate(row);
+        for &row in &batch.negative_rows[i * 6..(i + 1) * 6] {
+            let n = locate(&batch.negatives[row as usize * OBS..(row as usize + 1) * OBS]);
             if n.episode == anchor.episode {
                 same_episode_negatives += 1;
                 assert!(n.step.abs_diff(anchor.step) >= H, "{n:?} {anchor:?}");
@@ -420,9 +420,151 @@ fn contrastive_samples_respect_adjacency() {
     );
     assert!(
         EpisodeStore::new(OBS, ACT, 5)
-            .sample_contrastive(1, 1, 1, H, &mut rng)
+            .sample_contrastive(1, 1, 1, 0, H, &mut rng)
             .is_none()
     );
+}
+
+/// Each anchor's negatives as rows of the store.
+fn negatives_of(store: &EpisodeStore, batch: &ContrastiveBatch, anchor: usize) -> Vec<StateRef> {
+    let k = batch.num_negatives;
+    batch.negative_rows[anchor * k..(anchor + 1) * k]
+        .iter()
+        .map(|&row| {
+            let row = row as usize;
+            locate(store, &batch.negatives[row * OBS..(row + 1) * OBS])
+        })
+        .collect()
+}
+
+#[test]
+fn pooled_negatives_are_shared_and_never_adjacent() {
+    let store = store(3, 40, 11);
+    let mut rng = StdRng::seed_from_u64(14);
+    let (anchors, k, pool) = (200, 6, 24);
+    let batch = store
+        .sample_contrastive(anchors, 3, k, pool, H, &mut rng)
+        .unwrap();
+    let drawn = batch.negatives.len() / OBS;
+    assert!(drawn >= pool && drawn < pool + 10, "{drawn} rows drawn");
+    assert_eq!(batch.negative_rows.len(), anchors * k);
+    let mut used = std::collections::HashSet::new();
+    for (i, anchor) in batch.anchor_refs.iter().enumerate() {
+        for n in negatives_of(&store, &batch, i) {
+            assert!(
+                n.episode != anchor.episode || n.step.abs_diff(anchor.step) >= H,
+                "{n:?} is adjacent to {anchor:?}"
+            );
+            used.insert(n);
+        }
+    }
+    assert!(used.len() <= drawn, "every negative comes from the pool");
+    assert!(used.len() > pool / 2, "anchors draw across the pool");
+}
+
+#[test]
+fn an_anchor_whose_pool_is_all_adjacent_draws_from_the_store() {
+    // Episodes shorter than H: every state of an anchor's episode is adjacent to it, so a
+    // pool of one state serves only the other episode's anchors.
+    let store = store(2, H - 2, 15);
+    let mut rng = StdRng::seed_from_u64(16);
+    let batch = store.sample_contrastive(40, 2, 3, 1, H, &mut rng).unwrap();
+    let pool_state = locate(&store, &batch.negatives[..OBS]);
+    let mut served_by_the_pool = 0;
+    for (i, anchor) in batch.anchor_refs.iter().enumerate() {
+        for n in negatives_of(&store, &batch, i) {
+            assert_ne!(n.episode, anchor.episode, "{n:?} is adjacent to {anchor:?}");
+            served_by_the_pool += usize::from(n == pool_state);
+        }
+    }
+    assert!(served_by_the_pool > 0);
+    assert!(
+        batch.negatives.len() / OBS > 1,
+        "the other episode's anchors drew their own"
+    );
+}
+
+#[test]
+fn a_pooled_batch_trains_as_its_negatives_written_out_per_anchor() {
+    let cfg = RepresentationConfig {
+        nce_negatives: 6,
+        nce_negative_pool: 16,
+        batch_size: 32,
+        ..only(2.0, 1.0, 5.0, 0.0)
+    };
+    let store = store(4, 30, 17);
+    let mut pooled = Representation::new(&cfg, H, OBS, ACT, Backend::Flex, 18);
+    // a copy through the checkpoint: the seed alone leaves the weights that are initialised
+    // lazily, at first use, to whatever draws come before it
+    let mut written_out = Representation::new(&cfg, H, OBS, ACT, Backend::Flex, 0);
+    written_out
+        .load_state_bytes(&pooled.state_bytes().unwrap())
+        .unwrap();
+    let mut rng = StdRng::seed_from_u64(19);
+    let probe = store.sample_transitions(64, &mut rng).observations;
+    let before = pooled.encode_causal(&probe).unwrap();
+    for _ in 0..3 {
+        let batch = pooled.sample_batch(&store, &mut rng).unwrap();
+        let contrastive = batch.contrastive.clone().unwrap();
+        assert!(
+            contrastive.negatives.len() / OBS < 32 * 6,
+            "a pool, not one row per draw"
+        );
+        let mut expanded = batch.clone();
+        let c = expanded.contrastive.as_mut().unwrap();
+        c.negatives = contrastive
+            .negative_rows
+            .iter()
+            .flat_map(|&row| {
+                let row = row as usize;
+                contrastive.negatives[row * OBS..(row + 1) * OBS].to_vec()
+            })
+            .collect();
+        c.negative_rows = (0..contrastive.negative_rows.len() as u32).collect();
+        let (a, b) = (
+            pooled.update(&batch).unwrap(),
+            written_out.update(&expanded).unwrap(),
+        );
+        let (a_nce, b_nce) = (a.nce.unwrap(), b.nce.unwrap());
+        assert!(
+            (a_nce - b_nce).abs() < 1e-5 * b_nce.abs().max(1.0),
+            "{a_nce} {b_nce}"
+        );
+        assert!(
+            (a.total - b.total).abs() < 1e-5 * b.total.abs().max(1.0),
+            "{a:?} {b:?}"
+        );
+    }
+    let (za, zb) = (
+        pooled.encode_causal(&probe).unwrap(),
+        written_out.encode_causal(&probe).unwrap(),
+    );
+    let gap = za
+        .iter()
+        .zip(&zb)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max);
+    assert!(gap < 1e-5, "phi_c after three updates differs by {gap}");
+    assert_ne!(za, before, "the updates moved phi_c");
+}
+
+#[test]
+fn a_batch_naming_a_negative_row_it_lacks_is_refused() {
+    let cfg = RepresentationConfig {
+        nce_negatives: 4,
+        nce_negative_pool: 8,
+        batch_size: 8,
+        ..only(0.0, 0.0, 5.0, 0.0)
+    };
+    let store = store(3, 30, 20);
+    let mut repr = Representation::new(&cfg, H, OBS, ACT, Backend::Flex, 21);
+    let mut rng = StdRng::seed_from_u64(22);
+    let mut batch = repr.sample_batch(&store, &mut rng).unwrap();
+    let c = batch.contrastive.as_mut().unwrap();
+    let rows = (c.negatives.len() / OBS) as u32;
+    c.negative_rows[5] = rows;
+    let err = repr.update(&batch).unwrap_err().to_string();
+    assert!(err.contains("negative rows"), "{err}");
 }
 
 #[test]

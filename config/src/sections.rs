@@ -185,6 +185,13 @@ pub struct RepresentationConfig {
     pub nce_positives: usize,
     /// Negative (non-adjacent) samples per anchor in L_nce.
     pub nce_negatives: usize,
+    /// Where the anchors' negatives come from: 0 draws each one from the whole store; `P` > 0
+    /// draws `P` states per batch from the store and each anchor's `nce_negatives` from them
+    /// (redrawing states adjacent to it), so `phi_c` encodes `P` negatives per update instead
+    /// of `batch_size * nce_negatives`. Each negative is a uniform non-adjacent state either
+    /// way; with a pool the anchors of a batch share them. Between `nce_negatives` and
+    /// `batch_size * nce_negatives`.
+    pub nce_negative_pool: usize,
     /// Coefficient beta of L_stb in eq. (10) (Table II: 0.1). 0 disables the term.
     pub stb_coef: f32,
     /// Coefficient of LESSON's slowness objective (not CSR's: `method = "lesson"` only; 0
@@ -234,6 +241,7 @@ impl Default for RepresentationConfig {
             nce_temperature: 1.0,
             nce_positives: 4,
             nce_negatives: 32,
+            nce_negative_pool: 0,
             stb_coef: 0.1,
             slowness_coef: 0.0,
             slowness_margin: 1.0,
@@ -246,6 +254,14 @@ impl Default for RepresentationConfig {
             dynamics_head_dim: 32,
             token_hidden: 32,
         }
+    }
+}
+
+impl RepresentationConfig {
+    /// The values `nce_negative_pool` may take besides 0: a pool at least as large as one
+    /// anchor's negatives and at most as large as all of a batch's.
+    pub fn negative_pool_range(&self) -> std::ops::RangeInclusive<usize> {
+        self.nce_negatives..=self.batch_size * self.nce_negatives
     }
 }
 

@@ -134,6 +134,19 @@ impl Config {
         positive("representation.nce_temperature", r.nce_temperature.into())?;
         at_least_one("representation.nce_positives", r.nce_positives as u64)?;
         at_least_one("representation.nce_negatives", r.nce_negatives as u64)?;
+        let pool = r.negative_pool_range();
+        if r.nce_negative_pool != 0 && !pool.contains(&r.nce_negative_pool) {
+            return Err(fail(
+                "representation.nce_negative_pool",
+                format!(
+                    "must be 0 (each negative its own draw) or between nce_negatives and \
+                     batch_size * nce_negatives ({} to {}), got {}",
+                    pool.start(),
+                    pool.end(),
+                    r.nce_negative_pool
+                ),
+            ));
+        }
         non_negative("representation.stb_coef", r.stb_coef.into())?;
         non_negative("representation.slowness_coef", r.slowness_coef.into())?;
         positive("representation.slowness_margin", r.slowness_margin.into())?;

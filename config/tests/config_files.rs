@@ -119,6 +119,16 @@ fn impossible_values_name_their_key() {
             "update_threads = 3",
             "learner.update_threads",
         ),
+        (
+            "nce_negatives = 32",
+            "nce_negatives = 32\nnce_negative_pool = 31",
+            "representation.nce_negative_pool",
+        ),
+        (
+            "nce_negatives = 32",
+            "nce_negatives = 32\nnce_negative_pool = 4097",
+            "representation.nce_negative_pool",
+        ),
     ] {
         let text = antmaze_u_text().replace(from, to);
         assert_ne!(text, antmaze_u_text(), "{from} not in the file");

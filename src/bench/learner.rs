@@ -12,6 +12,7 @@ use csr_agent::bench::{
     td3_sustained_updates_per_sec, td3_updates_per_sec,
 };
 use csr_agent::device::Backend;
+use csr_config::RepresentationConfig;
 
 use crate::CliError;
 
@@ -30,6 +31,11 @@ pub struct LearnerBenchArgs {
     /// Timed CSR representation updates per backend (after 3 warm-up updates).
     #[arg(long, default_value_t = 20)]
     representation_updates: usize,
+    /// `representation.nce_negative_pool` of the benchmarked representation update: 0 draws
+    /// every anchor's negatives on their own (`batch * nce_negatives` states through `phi_c`),
+    /// P > 0 from one pool of P states per batch.
+    #[arg(long, default_value_t = RepresentationConfig::default().nce_negative_pool)]
+    negative_pool: usize,
     /// Also run 3,000 TD3 updates on one sparse-reward batch with and without denormal
     /// flushing (about a minute), and print the first and last 500 updates' rates.
     #[arg(long)]
@@ -61,6 +67,16 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             "--updates, --acts, --representation-updates and --batch must be at least 1"
         )));
     }
+    let pool = RepresentationConfig::default().negative_pool_range();
+    if args.negative_pool != 0 && !pool.contains(&args.negative_pool) {
+        return Err(CliError::Usage(anyhow!(
+            "--negative-pool must be 0 or between {} and {} (the benchmark's nce_negatives and \
+             batch_size * nce_negatives), got {}",
+            pool.start(),
+            pool.end(),
+            args.negative_pool
+        )));
+    }
     let shape = Td3BenchShape {
         batch: args.batch,
         ..Td3BenchShape::default()
@@ -78,6 +94,7 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             backend,
             shape.obs - SUBGOAL_DIM,
             shape.act,
+            args.negative_pool,
             args.representation_updates,
         );
         rows.push((backend, updates, act_us, repr));
@@ -108,6 +125,7 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
         let report = serde_json::json!({
             "build": build_profile(),
             "shape": {"obs": shape.obs, "act": shape.act, "batch": shape.batch, "hidden": shape.hidden},
+            "representation_negative_pool": args.negative_pool,
             "backends": backends,
             "sustained_td3_updates_per_sec": sustained.map(|runs| runs.map(|(flush, (first, last))| {
                 serde_json::json!({"flush_denormals": flush, "first_500": first, "last_500": last})
@@ -149,9 +167,14 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             ),
         }
         println!(
-            "CSR representation update: obs {} act {}, Table II/III sizes, all loss terms",
+            "CSR representation update: obs {} act {}, Table II/III sizes, all loss terms, \
+             negative pool {}",
             shape.obs - SUBGOAL_DIM,
-            shape.act
+            shape.act,
+            match args.negative_pool {
+                0 => "none (every negative its own draw)".to_owned(),
+                pool => pool.to_string(),
+            }
         );
         if cfg!(debug_assertions) {
             println!(

@@ -19,9 +19,9 @@
 //!   `L_stb` and its gradient identically zero. [`Representation::new`] takes the first one.
 //! - The priority set `S_prio`: ranking every state of a store of up to 2,000 episodes by its
 //!   own InfoNCE loss costs about as many encoder passes as the whole round. Instead
-//!   `begin_round` draws [`PRIORITY_CANDIDATES`] anchors exactly as `L_nce` does (each with its
-//!   own positives and negatives), computes each one's loss under the current `phi_c`, and
-//!   keeps the `priority_fraction` (30%) with the lowest loss. `S_start` is every episode's
+//!   `begin_round` draws [`PRIORITY_CANDIDATES`] anchors exactly as `L_nce` does (with their
+//!   positives and negatives, pooled or not), computes each one's loss under the current
+//!   `phi_c`, and keeps the `priority_fraction` (30%) with the lowest loss. `S_start` is every episode's
 //!   first `H` states. With `stability_sampling = "union"`, `L_stb` draws `batch_size` states
 //!   uniformly from the union (duplicates removed): then about 1,200 priority states stand
 //!   against 40,000 start states and 87-97% of each batch are start states. With
@@ -49,7 +49,7 @@ pub use encoder::{CausalEncoder, Decoder, NonCausalEncoder};
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use csr_config::{RepresentationConfig, StabilitySampling};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -130,6 +130,8 @@ struct ContrastiveBlocks {
     anchors: Block,
     positives: Block,
     negatives: Block,
+    /// Each anchor's negatives as rows of the `negatives` block, anchor-major.
+    negative_rows: Vec<u32>,
 }
 
 impl ContrastiveBlocks {
@@ -146,16 +148,21 @@ impl ContrastiveBlocks {
             obs_dim,
             "positive",
         )?;
-        check_rows(
-            &batch.negatives,
-            n * batch.num_negatives,
-            obs_dim,
-            "negative",
-        )?;
+        let drawn = row_count(&batch.negatives, obs_dim, "negative")?;
+        if batch.negative_rows.len() != n * batch.num_negatives
+            || batch.negative_rows.iter().any(|&row| row as usize >= drawn)
+        {
+            return Err(AgentError::Shape(format!(
+                "{} negative rows, expected {} rows below {drawn}",
+                batch.negative_rows.len(),
+                n * batch.num_negatives
+            )));
+        }
         Ok(Self {
             anchors: stack.push(&batch.anchors),
             positives: stack.push(&batch.positives),
             negatives: stack.push(&batch.negatives),
+            negative_rows: batch.negative_rows.clone(),
         })
     }
 
@@ -166,14 +173,17 @@ impl ContrastiveBlocks {
     /// - output: `[anchors]`
     fn nce_per_anchor(&self, z_c: &Tensor<2>, config: &RepresentationConfig) -> Tensor<1> {
         let (n, c) = (self.anchors.len(), config.causal_dim);
-        let per_anchor = |block: &Block| {
-            let k = block.len() / n;
-            stack::rows(z_c, block).reshape([n, k, c])
-        };
+        let k = self.negative_rows.len() / n;
+        let rows: Vec<i64> = self.negative_rows.iter().map(|&row| row.into()).collect();
+        let rows = Tensor::<1, Int>::from_data(TensorData::new(rows, [n * k]), &z_c.device());
+        let negatives = stack::rows(z_c, &self.negatives)
+            .select(0, rows)
+            .reshape([n, k, c]);
+        let positives = stack::rows(z_c, &self.positives).reshape([n, self.positives.len() / n, c]);
         loss::nce_loss_per_anchor(
             stack::rows(z_c, &self.anchors),
-            per_anchor(&self.positives),
-            per_anchor(&self.negatives),
+            positives,
+            negatives,
             config.nce_temperature,
             config.nce_offset,
         )
@@ -423,6 +433,7 @@ impl Representation {
             PRIORITY_CANDIDATES,
             cfg.nce_positives,
             cfg.nce_negatives,
+            cfg.nce_negative_pool,
             self.window,
             rng,
         ) else {
@@ -448,7 +459,14 @@ impl Representation {
         let n = cfg.batch_size;
         let contrastive = (cfg.nce_coef > 0.0)
             .then(|| {
-                store.sample_contrastive(n, cfg.nce_positives, cfg.nce_negatives, self.window, rng)
+                store.sample_contrastive(
+                    n,
+                    cfg.nce_positives,
+                    cfg.nce_negatives,
+                    cfg.nce_negative_pool,
+                    self.window,
+                    rng,
+                )
             })
             .flatten();
         let sets = &self.round.stability;
