@@ -16,9 +16,10 @@
 //!   their number, as the paper's "drawn from the entire interaction dataset" says. With a
 //!   shared pool (`representation.nce_negative_pool` > 0) the batch first draws that many
 //!   states uniformly from the store, and each anchor draws its negatives from the pool,
-//!   redrawing pool states adjacent to it: each negative is still a uniform non-adjacent
-//!   state, but the anchors of one batch share them, so `phi_c` encodes the pool once instead
-//!   of `batch * num_negatives` states (see [`EpisodeStore::sample_contrastive`]).
+//!   with replacement, redrawing pool states adjacent to it: each negative is still a
+//!   uniform non-adjacent state, but the anchors of one batch share them (and one anchor's
+//!   repeat more often), so `phi_c` encodes the pool once instead of `batch * num_negatives`
+//!   states (see [`EpisodeStore::sample_contrastive`]).
 //! - The start set `S_start`: `s_{i,j}` for every episode `i` and `j < H`.
 //! - The priority set `S_prio` is built by [`crate::representation::Representation::begin_round`]
 //!   from [`EpisodeStore::sample_contrastive`] candidates; see there.
@@ -35,7 +36,7 @@ use crate::{AgentError, state};
 const EMBED_CHUNK: usize = 8192;
 
 /// Pool draws an anchor tries for a non-adjacent negative before drawing from the whole store.
-pub const POOL_TRIES: usize = 32;
+const POOL_TRIES: usize = 32;
 
 /// One finished episode: `T + 1` observations `s_0..s_T` and the `T` actions between them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,8 +90,9 @@ pub struct ContrastiveBatch {
     pub anchors: Vec<f32>,
     /// Positives `S_p`, `[batch * num_positives, obs_dim]`, anchor-major.
     pub positives: Vec<f32>,
-    /// The distinct negative states drawn, `[rows, obs_dim]`: one per anchor and draw
-    /// (`batch * num_negatives` rows), or the batch's shared pool.
+    /// The negative states drawn, `[rows, obs_dim]`: one per anchor and draw
+    /// (`batch * num_negatives` rows), or the batch's shared pool (then any drawn from the
+    /// whole store where the pool had none for an anchor).
     pub negatives: Vec<f32>,
     /// `S_n` of each anchor as rows of `negatives`, `[batch * num_negatives]`, anchor-major.
     pub negative_rows: Vec<u32>,
@@ -346,8 +348,8 @@ impl EpisodeStore {
     /// `n` anchors with `num_positives` positives and `num_negatives` negatives each, drawn as
     /// the module docs describe, with adjacency window `window` (`H`). `negative_pool` 0 draws
     /// every negative from the whole store; more draws that many states once and each anchor's
-    /// negatives from them (an anchor that finds no non-adjacent pool state in
-    /// [`POOL_TRIES`] tries draws that negative from the whole store, adding it to the pool).
+    /// negatives from them, with replacement (an anchor that finds no non-adjacent pool state
+    /// in 32 tries draws that negative from the whole store; later anchors do not share it).
     ///
     /// Returns `None` when the store holds fewer than two episodes (negatives might not exist).
     ///
@@ -423,10 +425,16 @@ impl EpisodeStore {
                     drawn.push(negative);
                     drawn.len() - 1
                 });
-                batch.negative_rows.push(row as u32);
+                batch
+                    .negative_rows
+                    .push(u32::try_from(row).expect("fewer than 2^32 negatives"));
             }
         }
-        batch.negatives = self.rows(&drawn);
+        batch.negatives = drawn
+            .iter()
+            .flat_map(|&s| self.state(s).expect("a sampled state is held by the store"))
+            .copied()
+            .collect();
         Some(batch)
     }
 

@@ -458,7 +458,6 @@ fn pooled_negatives_are_shared_and_never_adjacent() {
             used.insert(n);
         }
     }
-    assert!(used.len() <= drawn, "every negative comes from the pool");
     assert!(used.len() > pool / 2, "anchors draw across the pool");
 }
 

@@ -189,7 +189,8 @@ pub struct RepresentationConfig {
     /// draws `P` states per batch from the store and each anchor's `nce_negatives` from them
     /// (redrawing states adjacent to it), so `phi_c` encodes `P` negatives per update instead
     /// of `batch_size * nce_negatives`. Each negative is a uniform non-adjacent state either
-    /// way; with a pool the anchors of a batch share them. Between `nce_negatives` and
+    /// way; with a pool the anchors of a batch share them, and one anchor's repeat more often
+    /// (drawn with replacement from `P` states). Between `nce_negatives` and
     /// `batch_size * nce_negatives`.
     pub nce_negative_pool: usize,
     /// Coefficient beta of L_stb in eq. (10) (Table II: 0.1). 0 disables the term.
@@ -261,7 +262,7 @@ impl RepresentationConfig {
     /// The values `nce_negative_pool` may take besides 0: a pool at least as large as one
     /// anchor's negatives and at most as large as all of a batch's.
     pub fn negative_pool_range(&self) -> std::ops::RangeInclusive<usize> {
-        self.nce_negatives..=self.batch_size * self.nce_negatives
+        self.nce_negatives..=self.batch_size.saturating_mul(self.nce_negatives)
     }
 }
 

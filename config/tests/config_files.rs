@@ -136,6 +136,18 @@ fn impossible_values_name_their_key() {
     }
 }
 
+#[test]
+fn the_negative_pool_takes_both_of_its_bounds() {
+    for pool in [0, 32, 4096] {
+        let text = antmaze_u_text().replace(
+            "nce_negatives = 32",
+            &format!("nce_negatives = 32\nnce_negative_pool = {pool}"),
+        );
+        let config = Config::from_toml_str(&text, "pool.toml").unwrap();
+        assert_eq!(config.representation.nce_negative_pool, pool);
+    }
+}
+
 /// The key a config text is refused for (as `bad.toml`); panics unless it is refused as
 /// [`ConfigError::Invalid`] naming that file.
 fn refused_key(text: &str) -> String {

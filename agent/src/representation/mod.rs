@@ -19,9 +19,10 @@
 //!   `L_stb` and its gradient identically zero. [`Representation::new`] takes the first one.
 //! - The priority set `S_prio`: ranking every state of a store of up to 2,000 episodes by its
 //!   own InfoNCE loss costs about as many encoder passes as the whole round. Instead
-//!   `begin_round` draws [`PRIORITY_CANDIDATES`] anchors exactly as `L_nce` does (with their
-//!   positives and negatives, pooled or not), computes each one's loss under the current
-//!   `phi_c`, and keeps the `priority_fraction` (30%) with the lowest loss. `S_start` is every episode's
+//!   `begin_round` draws [`PRIORITY_CANDIDATES`] anchors as `L_nce` does, each with its own
+//!   positives and negatives (never from a pool, which 4,096 anchors would rank against one
+//!   common set), computes each one's loss under the current `phi_c`, and keeps the
+//!   `priority_fraction` (30%) with the lowest loss. `S_start` is every episode's
 //!   first `H` states. With `stability_sampling = "union"`, `L_stb` draws `batch_size` states
 //!   uniformly from the union (duplicates removed): then about 1,200 priority states stand
 //!   against 40,000 start states and 87-97% of each batch are start states. With
@@ -130,8 +131,9 @@ struct ContrastiveBlocks {
     anchors: Block,
     positives: Block,
     negatives: Block,
-    /// Each anchor's negatives as rows of the `negatives` block, anchor-major.
-    negative_rows: Vec<u32>,
+    /// Each anchor's negatives as rows of the `negatives` block, anchor-major; `None` where
+    /// they are that block's rows in order (each negative its own draw).
+    negative_rows: Option<Vec<u32>>,
 }
 
 impl ContrastiveBlocks {
@@ -158,11 +160,13 @@ impl ContrastiveBlocks {
                 n * batch.num_negatives
             )));
         }
+        let in_order = drawn == batch.negative_rows.len()
+            && (0..).zip(&batch.negative_rows).all(|(i, &row)| row == i);
         Ok(Self {
             anchors: stack.push(&batch.anchors),
             positives: stack.push(&batch.positives),
             negatives: stack.push(&batch.negatives),
-            negative_rows: batch.negative_rows.clone(),
+            negative_rows: (!in_order).then(|| batch.negative_rows.clone()),
         })
     }
 
@@ -173,12 +177,20 @@ impl ContrastiveBlocks {
     /// - output: `[anchors]`
     fn nce_per_anchor(&self, z_c: &Tensor<2>, config: &RepresentationConfig) -> Tensor<1> {
         let (n, c) = (self.anchors.len(), config.causal_dim);
-        let k = self.negative_rows.len() / n;
-        let rows: Vec<i64> = self.negative_rows.iter().map(|&row| row.into()).collect();
-        let rows = Tensor::<1, Int>::from_data(TensorData::new(rows, [n * k]), &z_c.device());
-        let negatives = stack::rows(z_c, &self.negatives)
-            .select(0, rows)
-            .reshape([n, k, c]);
+        let drawn = stack::rows(z_c, &self.negatives);
+        let negatives = match &self.negative_rows {
+            None => drawn,
+            Some(rows) => {
+                let rows: Vec<i64> = rows.iter().map(|&row| row.into()).collect();
+                let len = rows.len();
+                drawn.select(
+                    0,
+                    Tensor::<1, Int>::from_data(TensorData::new(rows, [len]), &z_c.device()),
+                )
+            }
+        };
+        let k = negatives.dims()[0] / n;
+        let negatives = negatives.reshape([n, k, c]);
         let positives = stack::rows(z_c, &self.positives).reshape([n, self.positives.len() / n, c]);
         loss::nce_loss_per_anchor(
             stack::rows(z_c, &self.anchors),
@@ -433,7 +445,7 @@ impl Representation {
             PRIORITY_CANDIDATES,
             cfg.nce_positives,
             cfg.nce_negatives,
-            cfg.nce_negative_pool,
+            0,
             self.window,
             rng,
         ) else {
