@@ -264,6 +264,12 @@ impl RepresentationConfig {
     pub fn negative_pool_range(&self) -> std::ops::RangeInclusive<usize> {
         self.nce_negatives..=self.batch_size.saturating_mul(self.nce_negatives)
     }
+
+    /// Whether `pool` is a valid `nce_negative_pool` for these sizes: 0 or within
+    /// [`Self::negative_pool_range`].
+    pub fn accepts_negative_pool(&self, pool: usize) -> bool {
+        pool == 0 || self.negative_pool_range().contains(&pool)
+    }
 }
 
 /// Where the gradients of L_dyn go (`representation.dyn_gradient`).

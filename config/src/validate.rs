@@ -134,8 +134,8 @@ impl Config {
         positive("representation.nce_temperature", r.nce_temperature.into())?;
         at_least_one("representation.nce_positives", r.nce_positives as u64)?;
         at_least_one("representation.nce_negatives", r.nce_negatives as u64)?;
-        let pool = r.negative_pool_range();
-        if r.nce_negative_pool != 0 && !pool.contains(&r.nce_negative_pool) {
+        if !r.accepts_negative_pool(r.nce_negative_pool) {
+            let pool = r.negative_pool_range();
             return Err(fail(
                 "representation.nce_negative_pool",
                 format!(

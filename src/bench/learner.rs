@@ -67,8 +67,9 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             "--updates, --acts, --representation-updates and --batch must be at least 1"
         )));
     }
-    let pool = RepresentationConfig::default().negative_pool_range();
-    if args.negative_pool != 0 && !pool.contains(&args.negative_pool) {
+    let defaults = RepresentationConfig::default();
+    if !defaults.accepts_negative_pool(args.negative_pool) {
+        let pool = defaults.negative_pool_range();
         return Err(CliError::Usage(anyhow!(
             "--negative-pool must be 0 or between {} and {} (the benchmark's nce_negatives and \
              batch_size * nce_negatives), got {}",
