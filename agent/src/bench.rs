@@ -3,6 +3,7 @@
 
 use std::time::Instant;
 
+use burn::tensor::{Tensor, TensorData};
 use csr_config::{RepresentationConfig, Td3Config};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -269,6 +270,36 @@ pub fn representation_updates_per_sec(
         step(&mut rng);
     }
     n as f64 / start.elapsed().as_secs_f64()
+}
+
+/// Billions of multiply-adds per second of one `[size, size] x [size, size]` f32 product on
+/// `backend`'s plain device, on the calling thread: the ceiling that the updates above, most
+/// of whose time is matrix products, run against (1 warm-up product, then `n` timed ones).
+pub fn matmul_gmacs_per_sec(backend: Backend, size: usize, n: usize) -> f64 {
+    let device = backend.device();
+    let mut rng = StdRng::seed_from_u64(4);
+    let mut matrix = || {
+        let data: Vec<f32> = (0..size * size)
+            .map(|_| rng.sample::<f32, _>(StandardNormal))
+            .collect();
+        Tensor::<2>::from_data(TensorData::new(data, [size, size]), &device)
+    };
+    let (a, b) = (matrix(), matrix());
+    // reading one number back waits for the product on a backend that runs asynchronously
+    let product = || {
+        a.clone()
+            .matmul(b.clone())
+            .slice([0..1, 0..1])
+            .into_scalar::<f32>()
+    };
+    let mut sink = product();
+    let start = Instant::now();
+    for _ in 0..n {
+        sink += product();
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    std::hint::black_box(sink);
+    (size * size * size * n) as f64 / seconds / 1e9
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use std::process::Command;
 use anyhow::{Context, anyhow};
 use clap::Args;
 use csr_agent::bench::{
-    Td3BenchShape, policy_act_micros, representation_updates_per_sec,
+    Td3BenchShape, matmul_gmacs_per_sec, policy_act_micros, representation_updates_per_sec,
     td3_sustained_updates_per_sec, td3_updates_per_sec,
 };
 use csr_agent::device::Backend;
@@ -60,6 +60,10 @@ pub struct LearnerBenchArgs {
 /// sees the state alone.
 const SUBGOAL_DIM: usize = 2;
 
+/// Side of the square matrices whose product gives the matmul ceiling, and how many are timed.
+const CEILING_SIZE: usize = 1024;
+const CEILING_PRODUCTS: usize = 10;
+
 /// Runs `csr bench learner`.
 pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
     if args.updates == 0 || args.acts == 0 || args.representation_updates == 0 || args.batch == 0 {
@@ -98,7 +102,8 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             args.negative_pool,
             args.representation_updates,
         );
-        rows.push((backend, updates, act_us, repr));
+        let ceiling = matmul_gmacs_per_sec(backend, CEILING_SIZE, CEILING_PRODUCTS);
+        rows.push((backend, updates, act_us, repr, ceiling));
     }
     let sustained = args.sustained.then(|| {
         [true, false].map(|flush| {
@@ -114,12 +119,13 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
     if args.json {
         let backends: Vec<_> = rows
             .iter()
-            .map(|(b, u, a, r)| {
+            .map(|(b, u, a, r, c)| {
                 serde_json::json!({
                     "backend": b.name(),
                     "td3_updates_per_sec": u,
                     "policy_act_us": a,
                     "representation_updates_per_sec": r,
+                    "matmul_gmacs_per_sec": c,
                 })
             })
             .collect();
@@ -144,11 +150,18 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             shape.batch, shape.obs, shape.act, shape.hidden
         );
         println!(
-            "{:<10} {:>12} {:>16} {:>20}",
-            "backend", "updates/s", "policy act µs", "repr. updates/s"
+            "{:<10} {:>12} {:>16} {:>20} {:>16}",
+            "backend", "updates/s", "policy act µs", "repr. updates/s", "matmul GMAC/s"
         );
-        for (b, u, a, r) in &rows {
-            println!("{:<10} {:>12.1} {:>16.1} {:>20.2}", b.name(), u, a, r);
+        for (b, u, a, r, c) in &rows {
+            println!(
+                "{:<10} {:>12.1} {:>16.1} {:>20.2} {:>16.1}",
+                b.name(),
+                u,
+                a,
+                r,
+                c
+            );
         }
         for (flush, (first, last)) in sustained.into_iter().flatten() {
             let label = if flush { "flushed" } else { "kept" };
@@ -176,6 +189,11 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
                 0 => "none (every negative its own draw)".to_owned(),
                 pool => pool.to_string(),
             }
+        );
+        println!(
+            "matmul GMAC/s: one [{n} x {n}] x [{n} x {n}] f32 product on the calling thread, \
+             the ceiling of updates that are mostly matrix products",
+            n = CEILING_SIZE
         );
         if cfg!(debug_assertions) {
             println!(
