@@ -273,8 +273,9 @@ pub fn representation_updates_per_sec(
 }
 
 /// Billions of multiply-adds per second of one `[size, size] x [size, size]` f32 product on
-/// `backend`'s plain device, on the calling thread: the ceiling that the updates above, most
-/// of whose time is matrix products, run against (1 warm-up product, then `n` timed ones).
+/// `backend`'s plain device (on the calling thread for flex; on the GPU for cuda): the ceiling
+/// that the updates above, most of whose time is matrix products, run against (1 warm-up
+/// product, then `n` timed ones).
 pub fn matmul_gmacs_per_sec(backend: Backend, size: usize, n: usize) -> f64 {
     let device = backend.device();
     let mut rng = StdRng::seed_from_u64(4);

@@ -191,7 +191,7 @@ pub fn run(args: LearnerBenchArgs) -> Result<(), CliError> {
             }
         );
         println!(
-            "matmul GMAC/s: one [{n} x {n}] x [{n} x {n}] f32 product on the calling thread, \
+            "matmul GMAC/s: one [{n} x {n}] x [{n} x {n}] f32 product (flex: on the calling thread), \
              the ceiling of updates that are mostly matrix products",
             n = CEILING_SIZE
         );
