@@ -453,7 +453,7 @@ impl<'a> Learner<'a> {
     }
 
     /// One chunk through the intake rules; a whole episode is ingested and followed by the
-    /// updates of Algorithm 1, lines 16-22, and a new bundle.
+    /// updates of Algorithm 1, lines 16-22, a new bundle and the checkpoint if one is due.
     fn take_chunk(&mut self, chunk: EpisodeChunk) -> Result<(), LearnerError> {
         if let Err(refusal) = self.admit_chunk(&chunk) {
             self.channels.node.rejections().add(refusal.reason);
@@ -528,7 +528,9 @@ impl<'a> Learner<'a> {
         self.record_rejections()?;
         self.progress.set_env_steps(step);
         self.credits_due = true;
-        Ok(())
+        // Here and not only between turns: a turn may take many episodes (a backlog), and
+        // each multiple of `checkpoint_every_steps` it passes gets its own checkpoint.
+        self.checkpoint_if_due()
     }
 
     /// Writes the buffered metrics every [`METRICS_FLUSH_INTERVAL`], so that `metrics.csv` and
