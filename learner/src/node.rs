@@ -453,7 +453,8 @@ impl<'a> Learner<'a> {
     }
 
     /// One chunk through the intake rules; a whole episode is ingested and followed by the
-    /// updates of Algorithm 1, lines 16-22, a new bundle and the checkpoint if one is due.
+    /// updates of Algorithm 1, lines 16-22, a new bundle, and the evaluation and checkpoint
+    /// if they are due.
     fn take_chunk(&mut self, chunk: EpisodeChunk) -> Result<(), LearnerError> {
         if let Err(refusal) = self.admit_chunk(&chunk) {
             self.channels.node.rejections().add(refusal.reason);
@@ -529,7 +530,11 @@ impl<'a> Learner<'a> {
         self.progress.set_env_steps(step);
         self.credits_due = true;
         // Here and not only between turns: a turn may take many episodes (a backlog), and
-        // each multiple of `checkpoint_every_steps` it passes gets its own checkpoint.
+        // each episode that passes a multiple of `checkpoint_every_steps` is followed by a
+        // checkpoint. The evaluation comes first, as in the run loop: one due at the same
+        // multiple is asked for at the checkpoint's step, so its row (written at that step
+        // once answered) survives a resume from it, which does not ask for it again.
+        self.evaluate()?;
         self.checkpoint_if_due()
     }
 
