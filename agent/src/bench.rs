@@ -59,15 +59,10 @@ impl RandomReplay {
 
     fn new(shape: Td3BenchShape, seed: u64) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
-        let mut normal = |n: usize| -> Vec<f32> {
-            (0..n)
-                .map(|_| rng.sample::<f32, _>(StandardNormal))
-                .collect()
-        };
         let (obs, reward, next_obs) = (
-            normal(Self::SIZE * shape.obs),
-            normal(Self::SIZE),
-            normal(Self::SIZE * shape.obs),
+            standard_normal(&mut rng, Self::SIZE * shape.obs),
+            standard_normal(&mut rng, Self::SIZE),
+            standard_normal(&mut rng, Self::SIZE * shape.obs),
         );
         let action = (0..Self::SIZE * shape.act)
             .map(|_| rng.random_range(-1.0..1.0))
@@ -220,14 +215,9 @@ pub fn policy_act_micros(backend: Backend, shape: Td3BenchShape, n: usize) -> f6
 pub fn random_store(obs: usize, act: usize, rng: &mut StdRng) -> EpisodeStore {
     let mut store = EpisodeStore::new(obs, act, 20);
     for _ in 0..20 {
-        let mut normal = |len: usize| -> Vec<f32> {
-            (0..len)
-                .map(|_| rng.sample::<f32, _>(StandardNormal))
-                .collect()
-        };
         store.push(Episode {
-            observations: normal(501 * obs),
-            actions: normal(500 * act),
+            observations: standard_normal(rng, 501 * obs),
+            actions: standard_normal(rng, 500 * act),
         });
     }
     store
@@ -280,9 +270,7 @@ pub fn matmul_gmacs_per_sec(backend: Backend, size: usize, n: usize) -> f64 {
     let device = backend.device();
     let mut rng = StdRng::seed_from_u64(4);
     let mut matrix = || {
-        let data: Vec<f32> = (0..size * size)
-            .map(|_| rng.sample::<f32, _>(StandardNormal))
-            .collect();
+        let data = standard_normal(&mut rng, size * size);
         Tensor::<2>::from_data(TensorData::new(data, [size, size]), &device)
     };
     let (a, b) = (matrix(), matrix());
@@ -301,6 +289,13 @@ pub fn matmul_gmacs_per_sec(backend: Backend, size: usize, n: usize) -> f64 {
     let seconds = start.elapsed().as_secs_f64();
     std::hint::black_box(sink);
     (size * size * size * n) as f64 / seconds / 1e9
+}
+
+/// `n` standard normal draws from `rng`: the benchmarks' random data.
+fn standard_normal(rng: &mut StdRng, n: usize) -> Vec<f32> {
+    (0..n)
+        .map(|_| rng.sample::<f32, _>(StandardNormal))
+        .collect()
 }
 
 #[cfg(test)]
