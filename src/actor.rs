@@ -24,8 +24,8 @@ pub struct ActorArgs {
     #[arg(long, default_value_t = 120)]
     join_timeout: u64,
     /// Seconds a throttled actor waits without hearing any credit for itself from a learner
-    /// whose token is there before it joins that learner again as a new instance (the learner
-    /// sends every actor's credit every 200 ms, also while it trains).
+    /// whose token is there before it joins that learner again as a new instance, on a new zenoh
+    /// session (the learner sends every actor's credit every 200 ms, also while it trains).
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
     credit_silence: u64,
     /// Seconds an actor waits with the learner gone before it closes its zenoh session, opens

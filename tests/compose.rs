@@ -443,9 +443,12 @@ fn deployment(topology: &Topology) {
         Command::new("docker").args(["network", "connect", &network, &cut]),
         "docker network connect",
     );
+    // 180 s: a same-session rejoin that hears no credit is followed, a credit silence (30 s)
+    // later, by one on a new session (README, "A third way"); CI once saw two same-session
+    // rejoins in a row before it.
     wait_for(
         "the cut actor publishing again",
-        Duration::from_secs(120),
+        Duration::from_secs(180),
         &project,
         || cut_steps() > steps_in_cut,
     );

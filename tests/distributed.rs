@@ -938,8 +938,8 @@ fn an_actor_that_hears_no_credit_from_a_learner_that_is_there_joins_it_again() {
     });
     let actor_log = log_text(&setup.dir.join("quiet.log"));
     assert!(
-        actor_log.contains("no credit from the learner; joining it again")
-            && actor_log.contains("joined the learner again"),
+        actor_log.contains("no credit from the learner; joining it again on a new zenoh session")
+            && actor_log.contains("joined the learner again on a new session"),
         "{actor_log}"
     );
     // A new instance of a known actor: its credit starts over.

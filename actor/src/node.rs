@@ -8,11 +8,13 @@ use std::time::{Duration, Instant};
 use csr_config::Config;
 use csr_protocol::{
     ActorStats, Bundle, BundleReceiver, Codec, Control, Credit, EpisodeChunk, EvalRequest,
-    EvalResult, Hello, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo, Subscriber,
+    EvalResult, Hello, LearnerWatcher, Node, PROTOCOL_VERSION, Publisher, RunAddress, RunInfo,
+    Subscriber,
 };
 use csr_tasks::Task;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use zenoh::liveliness::LivelinessToken;
 
 use crate::error::ActorError;
 use crate::policies::Policies;
@@ -30,7 +32,8 @@ pub struct ActorOptions {
     /// How long to wait for the learner when joining.
     pub join_timeout: Duration,
     /// How long a throttled actor waits without hearing any credit for its instance (the
-    /// learner sends it every 200 ms) before it joins the learner again as a new instance.
+    /// learner sends it every 200 ms) before it joins the learner again as a new instance, on
+    /// a new zenoh session.
     pub credit_silence: Duration,
     /// How long an actor waits with the learner gone before it closes its zenoh session,
     /// opens a new one and joins again (within `join_timeout`, or it exits with that error):
@@ -72,6 +75,8 @@ struct Counters {
     started: Instant,
     /// Bundles that did not load or probed non-finite.
     refused_bundles: u64,
+    /// Messages refused on the sessions this actor has closed (each node counts its own).
+    closed_sessions_rejections: u64,
 }
 
 impl Counters {
@@ -94,7 +99,9 @@ impl Counters {
             // A restarted learner's bundles may carry a lower version than the networks held.
             version_lag: bundles.version().saturating_sub(policies.version()),
             throttled_seconds: self.throttled.as_secs_f64(),
-            rejected_messages: node.rejections().total() + self.refused_bundles,
+            rejected_messages: node.rejections().total()
+                + self.closed_sessions_rejections
+                + self.refused_bundles,
         }
     }
 }
@@ -127,9 +134,8 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
     let mut task = csr_tasks::from_config(&config.task)?;
     let shapes = crate::shapes(&config, &task);
     shapes.check(&info.shapes)?;
-    let mut node = Node::new(session, keys.clone(), codec, shapes.clone());
-    // Held for as long as this session lives: its drop takes the actor's token away.
-    let mut _alive = runtime.block_on(node.declare_alive(&options.actor_id))?;
+    let node = Node::new(session, keys.clone(), codec, shapes.clone());
+    let mut link = runtime.block_on(Link::new(node, &options.actor_id))?;
 
     // A new instance for every (re)join: the learner's credit and its duplicate checks are per
     // instance, so a learner that comes back sees a fresh actor.
@@ -142,10 +148,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         pid: std::process::id(),
     };
     let id = &options.actor_id;
-    // One watcher per session (a reopen makes a new one): a learner lost during a rejoin
-    // still shows.
-    let mut learner = runtime.block_on(node.watch_learner())?;
-    let (mut channels, first) = runtime.block_on(join(&node, &hello, options.join_timeout))?;
+    let (mut channels, first) = runtime.block_on(join(&link.node, &hello, options.join_timeout))?;
     let mut policies = Policies::from_bundle(&config, &first)?;
     tracing::info!(actor = %id, version = first.version, "joined");
 
@@ -159,6 +162,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         throttled: Duration::ZERO,
         started: Instant::now(),
         refused_bundles: 0,
+        closed_sessions_rejections: 0,
     };
     let stopping = |channels: &Channels| {
         stop.load(Ordering::Relaxed)
@@ -182,9 +186,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         // Since when this wait has heard no credit for this instance.
         let mut silent_since = Instant::now();
         loop {
-            // The session a rejoin leaves, closed once its channels are gone.
-            let mut left_session = None;
-            let rejoin_because = match learner.try_recv()? {
+            let rejoin_because = match link.learner.try_recv()? {
                 Some(false) => {
                     if !learner_lost {
                         // From the first loss: a token that comes and goes does not put the
@@ -206,7 +208,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                 // the link went is lost, and its credit follows what arrived.
                 Some(true) if learner_lost => {
                     learner_lost = false;
-                    Some("a learner is back; joined it again")
+                    Some(Rejoin::SameSession)
                 }
                 // Gone for longer than a restart takes: after a cut the session itself may never
                 // reconnect (the learner closed its link meanwhile, and neither side hears of
@@ -218,36 +220,44 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                         seconds = lost_since.elapsed().as_secs(),
                         "no learner for a while; opening a new zenoh session"
                     );
-                    let (session, keys) = runtime.block_on(options.address.open())?;
-                    let fresh = Node::new(session, keys, codec, hello.shapes.clone());
-                    _alive = runtime.block_on(fresh.declare_alive(id))?;
-                    learner = runtime.block_on(fresh.watch_learner())?;
-                    left_session = Some(std::mem::replace(&mut node, fresh));
                     learner_lost = false;
-                    Some("joined the learner again on a new session")
+                    Some(Rejoin::NewSession)
                 }
                 // The learner is there (its token is) but none of its credit, sent every
-                // 200 ms even while it trains, reached this instance: the learner's routes to
-                // this actor's subscribers can be lost when the actor reconnects after a cut
-                // (zenoh #1886). Joining again declares them afresh.
+                // 200 ms even while it trains, reached this instance: the routes between the
+                // learner and this session can be lost when the actor reconnects after a cut
+                // (zenoh #1886), and declaring the channels again on the same session did not
+                // always bring them back (in CI the next hello on it went unanswered). A new
+                // session is a new link, with every route declared afresh.
                 _ if !learner_lost && silent_since.elapsed() >= options.credit_silence => {
                     tracing::warn!(
                         actor = %id,
                         seconds = silent_since.elapsed().as_secs(),
-                        "no credit from the learner; joining it again"
+                        "no credit from the learner; joining it again on a new zenoh session"
                     );
-                    Some("joined the learner again")
+                    Some(Rejoin::NewSession)
                 }
                 _ => None,
             };
-            if let Some(joined) = rejoin_because {
+            if let Some(rejoin_as) = rejoin_because {
                 // A stop waiting on the old channels would go with them.
                 if stopping(&channels) {
                     break 'episodes;
                 }
+                // The session a rejoin leaves, closed once its channels are gone.
+                let mut left_session = None;
+                if rejoin_as == Rejoin::NewSession {
+                    let old;
+                    (link, old) = runtime.block_on(link.reopen(
+                        &options.address,
+                        id,
+                        options.join_timeout,
+                    ))?;
+                    left_session = Some(old);
+                }
                 let version;
                 (channels, version) = runtime.block_on(rejoin(
-                    &node,
+                    &link.node,
                     &config,
                     options.join_timeout,
                     &mut hello,
@@ -255,9 +265,10 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     &mut policies,
                     &mut counters,
                 ))?;
-                tracing::info!(actor = %id, version, "{joined}");
+                tracing::info!(actor = %id, version, "{}", rejoin_as.joined());
                 silent_since = Instant::now();
                 if let Some(old) = left_session {
+                    counters.closed_sessions_rejections += old.rejections().total();
                     runtime.block_on(old.close());
                 }
             }
@@ -293,7 +304,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             }
             // A throttled actor still reports, so its waiting shows in the metrics.
             if last_stats.elapsed() >= STATS_WHILE_THROTTLED {
-                let stats = counters.stats(id, &policies, &channels.bundles, &node);
+                let stats = counters.stats(id, &policies, &channels.bundles, &link.node);
                 runtime.block_on(channels.stats.put(&stats))?;
                 last_stats = Instant::now();
             }
@@ -333,7 +344,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         counters.env_steps += outcome.steps as u64;
         counters.joined_steps += outcome.steps as u64;
         counters.episodes += 1;
-        let stats = counters.stats(id, &policies, &channels.bundles, &node);
+        let stats = counters.stats(id, &policies, &channels.bundles, &link.node);
         runtime.block_on(channels.stats.put(&stats))?;
     }
     tracing::info!(actor = %id, steps = counters.env_steps, "stopping");
@@ -342,6 +353,78 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         episodes: counters.episodes,
         throttled_seconds: counters.throttled.as_secs_f64(),
     })
+}
+
+/// How an actor joins the learner again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rejoin {
+    /// On the session it has (a learner is back on it).
+    SameSession,
+    /// On a new session ([`Link::reopen`]).
+    NewSession,
+}
+
+impl Rejoin {
+    /// What the actor logs once joined.
+    fn joined(self) -> &'static str {
+        match self {
+            Rejoin::SameSession => "a learner is back; joined it again",
+            Rejoin::NewSession => "joined the learner again on a new session",
+        }
+    }
+}
+
+/// The actor's zenoh session: its node, its liveliness token (there for as long as the
+/// session holds it) and its watcher of the learner's token (one per session, so a learner
+/// lost during a rejoin still shows).
+struct Link {
+    node: Node,
+    alive: LivelinessToken,
+    learner: LearnerWatcher,
+}
+
+impl Link {
+    /// Declares the actor's token and the learner's watcher on `node`.
+    async fn new(node: Node, id: &str) -> Result<Self, ActorError> {
+        let alive = node.declare_alive(id).await?;
+        let learner = node.watch_learner().await?;
+        Ok(Link {
+            node,
+            alive,
+            learner,
+        })
+    }
+
+    /// A new session on `address`, with a token and a watcher of its own, in place of this
+    /// one, which is returned to be closed once the channels on it are gone (closed earlier,
+    /// the actor's stop check would read their end as a stop). This session's token is
+    /// undeclared first, so a learner that still sees it sees it go before the new one comes
+    /// (normally within its grace: `token back within the grace`). An open that fails (a
+    /// client's connect refused) is tried again every second for up to `timeout`.
+    async fn reopen(
+        self,
+        address: &RunAddress,
+        id: &str,
+        timeout: Duration,
+    ) -> Result<(Self, Node), ActorError> {
+        let Link { node, alive, .. } = self;
+        if let Err(err) = alive.undeclare().await {
+            tracing::warn!(actor = %id, %err, "undeclaring the liveliness token");
+        }
+        let deadline = Instant::now() + timeout;
+        let (session, keys) = loop {
+            match address.open().await {
+                Ok(opened) => break opened,
+                Err(err) if Instant::now() < deadline => {
+                    tracing::warn!(actor = %id, %err, "opening a new zenoh session; trying again");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                }
+                Err(err) => return Err(err.into()),
+            }
+        };
+        let fresh = Node::new(session, keys, node.codec(), node.shapes().clone());
+        Ok((Link::new(fresh, id).await?, node))
+    }
 }
 
 /// Declares the actor's channels and says `hello` to the learner; returns the channels and
@@ -379,7 +462,8 @@ async fn join(
 ///
 /// The old channels are undeclared first: zenoh sends no declaration for a subscriber on a key
 /// that another subscriber of the same session already holds, so declaring the new ones
-/// beside the old would leave the learner's routes as they were.
+/// beside the old would leave the learner's routes as they were (on a new session they are
+/// undeclared on the old one).
 async fn rejoin(
     node: &Node,
     config: &Config,
