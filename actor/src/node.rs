@@ -75,8 +75,6 @@ struct Counters {
     started: Instant,
     /// Bundles that did not load or probed non-finite.
     refused_bundles: u64,
-    /// Messages refused on the sessions this actor has closed (each node counts its own).
-    closed_sessions_rejections: u64,
 }
 
 impl Counters {
@@ -99,9 +97,7 @@ impl Counters {
             // A restarted learner's bundles may carry a lower version than the networks held.
             version_lag: bundles.version().saturating_sub(policies.version()),
             throttled_seconds: self.throttled.as_secs_f64(),
-            rejected_messages: node.rejections().total()
-                + self.closed_sessions_rejections
-                + self.refused_bundles,
+            rejected_messages: node.rejections().total() + self.refused_bundles,
         }
     }
 }
@@ -162,7 +158,6 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         throttled: Duration::ZERO,
         started: Instant::now(),
         refused_bundles: 0,
-        closed_sessions_rejections: 0,
     };
     let stopping = |channels: &Channels| {
         stop.load(Ordering::Relaxed)
@@ -245,16 +240,18 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     break 'episodes;
                 }
                 // The session a rejoin leaves, closed once its channels are gone.
-                let mut left_session = None;
-                if rejoin_as == Rejoin::NewSession {
-                    let old;
-                    (link, old) = runtime.block_on(link.reopen(
-                        &options.address,
-                        id,
-                        options.join_timeout,
-                    ))?;
-                    left_session = Some(old);
-                }
+                let left_session = match rejoin_as {
+                    Rejoin::SameSession => None,
+                    Rejoin::NewSession => {
+                        let old;
+                        (link, old) = runtime.block_on(link.reopen(
+                            &options.address,
+                            id,
+                            options.join_timeout,
+                        ))?;
+                        Some(old)
+                    }
+                };
                 let version;
                 (channels, version) = runtime.block_on(rejoin(
                     &link.node,
@@ -268,7 +265,6 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                 tracing::info!(actor = %id, version, "{}", rejoin_as.joined());
                 silent_since = Instant::now();
                 if let Some(old) = left_session {
-                    counters.closed_sessions_rejections += old.rejections().total();
                     runtime.block_on(old.close());
                 }
             }
@@ -356,7 +352,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
 }
 
 /// How an actor joins the learner again.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 enum Rejoin {
     /// On the session it has (a learner is back on it).
     SameSession,
@@ -400,7 +396,8 @@ impl Link {
     /// the actor's stop check would read their end as a stop). This session's token is
     /// undeclared first, so a learner that still sees it sees it go before the new one comes
     /// (normally within its grace: `token back within the grace`). An open that fails (a
-    /// client's connect refused) is tried again every second for up to `timeout`.
+    /// client's connect refused) is tried again every second for up to `timeout`. The new
+    /// node goes on counting refusals where this one left off ([`Node::on_session`]).
     async fn reopen(
         self,
         address: &RunAddress,
@@ -422,8 +419,7 @@ impl Link {
                 Err(err) => return Err(err.into()),
             }
         };
-        let fresh = Node::new(session, keys, node.codec(), node.shapes().clone());
-        Ok((Link::new(fresh, id).await?, node))
+        Ok((Link::new(node.on_session(session, keys), id).await?, node))
     }
 }
 

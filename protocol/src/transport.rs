@@ -93,6 +93,16 @@ impl Node {
         }
     }
 
+    /// A node on `session` (a new one, for the same run) with this node's codec, shapes and
+    /// refusal counters: what a reopened session refuses adds to what this one did.
+    pub fn on_session(&self, session: Session, keys: Keys) -> Self {
+        Node {
+            session,
+            keys,
+            intake: self.intake.clone(),
+        }
+    }
+
     /// The zenoh session.
     pub fn session(&self) -> &Session {
         &self.session
