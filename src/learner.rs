@@ -32,6 +32,12 @@ pub struct LearnerArgs {
     seed: Option<u64>,
     #[command(flatten)]
     device: DeviceArg,
+    /// One episode at a time: each actor starts its next episode only once the learner has
+    /// trained on its last one (and has the answer of any evaluation it asked for), on the
+    /// weights of that round, as one process would. With one actor, the same config and seed
+    /// give the same metrics (`csr train --lockstep`).
+    #[arg(long)]
+    lockstep: bool,
 }
 
 /// Runs `csr learner`.
@@ -84,6 +90,7 @@ pub fn run_learner(args: LearnerArgs) -> Result<(), CliError> {
         run_dir,
         resume,
         backend: args.device.device,
+        lockstep: args.lockstep,
     };
     let summary = run(&options, stop).map_err(|e| match e {
         // A checkpoint that cannot be resumed is the flag's fault.

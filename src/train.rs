@@ -18,9 +18,9 @@ use crate::zenoh_arg::ZenohConfigArg;
 pub struct TrainArgs {
     #[command(flatten)]
     config: ConfigArg,
-    /// Number of actor processes.
-    #[arg(long, default_value_t = 2)]
-    actors: usize,
+    /// Number of actor processes [default: 2; 1 with `--lockstep`].
+    #[arg(long)]
+    actors: Option<usize>,
     /// Stop after this many environment steps (all actors together); overrides
     /// `learner.total_env_steps`.
     #[arg(long)]
@@ -37,13 +37,27 @@ pub struct TrainArgs {
     /// Passed on to the learner (actors stay on the CPU).
     #[command(flatten)]
     device: DeviceArg,
+    /// One actor, and the learner trains on each episode before the actor starts the next
+    /// (`csr learner --lockstep`): the same config and seed give the same metrics, bit for
+    /// bit, but for wall-clock ones (`docs`: the metrics table), so two settings can be
+    /// compared on the same draw. As fast as one actor and the learner in turn.
+    #[arg(long)]
+    lockstep: bool,
 }
 
 /// Runs `csr train`.
 pub fn run(args: TrainArgs) -> Result<(), CliError> {
-    if args.actors == 0 {
-        return Err(CliError::Usage(anyhow!("--actors must be at least 1")));
-    }
+    let actors = match (args.actors, args.lockstep) {
+        (Some(0), _) => return Err(CliError::Usage(anyhow!("--actors must be at least 1"))),
+        (Some(n), true) if n != 1 => {
+            return Err(CliError::Usage(anyhow!(
+                "--lockstep runs one actor; --actors {n} asks for more"
+            )));
+        }
+        (Some(n), _) => n,
+        (None, true) => 1,
+        (None, false) => 2,
+    };
     let resume_from = args.run.resume_from();
     let config = match &resume_from {
         // Checked here too, so that a bad folder is refused before anything starts.
@@ -94,9 +108,13 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     if let (Some(seed), None) = (args.seed, &resume_from) {
         learner.args(["--seed", &seed.to_string()]);
     }
+    if args.lockstep {
+        learner.arg("--lockstep");
+    }
     let mut learner = learner.spawn().context("starting the learner")?;
-    let mut actors: Vec<Child> = Vec::with_capacity(args.actors);
-    for k in 0..args.actors {
+    let count = actors;
+    let mut actors: Vec<Child> = Vec::with_capacity(count);
+    for k in 0..count {
         let actor = Command::new(&exe)
             .args(["actor", "--connect", &endpoint, "--run-id", &run_id])
             .args(["--id", &format!("actor-{k}")])

@@ -30,14 +30,16 @@ impl ZenohConfigArg {
 }
 
 /// Where a learner or a router listens when neither `--listen` nor a `--zenoh-config` file
-/// says.
-const DEFAULT_LISTEN: &str = "tcp/0.0.0.0:7447";
+/// says: this machine only, since plain mode trusts every peer that reaches it.
+const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
 /// Where a process that others connect to (the learner, a router) listens and connects.
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
-    /// Zenoh endpoint to listen on; default `tcp/0.0.0.0:7447`, or the `--zenoh-config`
-    /// file's endpoints when one is given.
+    /// Zenoh endpoint to listen on; default `tcp/127.0.0.1:7447` (this machine only), or the
+    /// `--zenoh-config` file's endpoints when one is given. Plain `tcp/` or `udp/` on another
+    /// address takes anyone who reaches it, and is logged as such: `deploy/make-certs.sh`
+    /// makes the TLS and access-control files for other hosts.
     #[arg(long, value_parser = csr_protocol::parse_endpoint)]
     listen: Vec<String>,
     /// Zenoh endpoints to connect to (e.g. a router), in addition to listening.
@@ -48,13 +50,42 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
-    /// `--listen`, or `tcp/0.0.0.0:7447` where neither it nor a file says where.
+    /// `--listen`, or `tcp/127.0.0.1:7447` where neither it nor a file says where; warns of
+    /// each plain endpoint that other hosts can reach ([`is_open_plain_endpoint`]).
     pub fn listen(&self) -> Vec<String> {
-        match (self.listen.is_empty(), &self.zenoh.zenoh_config) {
+        let listen = match (self.listen.is_empty(), &self.zenoh.zenoh_config) {
             (true, None) => vec![DEFAULT_LISTEN.to_string()],
             _ => self.listen.clone(),
+        };
+        for endpoint in listen.iter().filter(|e| is_open_plain_endpoint(e)) {
+            tracing::warn!(
+                endpoint = %endpoint,
+                "listening in plain mode beyond this machine: every peer that reaches it is \
+                 trusted (its episodes train the run, its stats go into the metrics); use TLS \
+                 with access control (deploy/make-certs.sh, --zenoh-config) between hosts"
+            );
         }
+        listen
     }
+}
+
+/// Whether `endpoint` is plain (`tcp/` or `udp/`, no TLS) on an address other than loopback.
+pub fn is_open_plain_endpoint(endpoint: &str) -> bool {
+    let Some((_, address)) = ["tcp/", "udp/"]
+        .iter()
+        .find_map(|scheme| endpoint.split_once(scheme))
+    else {
+        return false;
+    };
+    let host = address
+        .rsplit_once(':')
+        .map_or(address, |(host, _)| host)
+        .trim_matches(['[', ']']);
+    let loopback = host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    !loopback
 }
 
 /// Where a process that joins a run (an actor, a probe) finds it.
@@ -90,5 +121,26 @@ pub fn checked(address: RunAddress) -> Result<RunAddress, CliError> {
     match address.session_config() {
         Ok(_) => Ok(address),
         Err(err) => Err(CliError::Usage(anyhow!("--zenoh-config: {err}"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_plain_endpoints_beyond_loopback_are_open() {
+        for open in ["tcp/0.0.0.0:7447", "tcp/192.168.1.4:7447", "udp/[::]:7447"] {
+            assert!(is_open_plain_endpoint(open), "{open}");
+        }
+        for closed in [
+            "tcp/127.0.0.1:7447",
+            "tcp/localhost:7447",
+            "tcp/[::1]:7447",
+            "tls/0.0.0.0:7447",
+            "quic/0.0.0.0:7447",
+        ] {
+            assert!(!is_open_plain_endpoint(closed), "{closed}");
+        }
     }
 }

@@ -172,6 +172,22 @@ fn run_ok(command: &mut Command, what: &str) -> Output {
     out
 }
 
+/// Whether Docker and docker-compose answer. Where they do not, a test skips, saying so on
+/// the terminal (past libtest's capture, which would hide it in a passing test); with `CI` set
+/// it fails instead, so CI cannot pass without its compose tests.
+fn docker_or_skip() -> bool {
+    if docker_available() {
+        return true;
+    }
+    let why = "no Docker engine or docker-compose answers (`docker info`)";
+    if std::env::var_os("CI").is_some() {
+        panic!("{why}, and CI is set: the compose tests must run there");
+    }
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "compose test skipped: {why}");
+    false
+}
+
 #[test]
 fn compose_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
  {
@@ -180,8 +196,7 @@ fn compose_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_cr
 
 #[test]
 fn both_compose_files_are_valid_compose_files() {
-    if !docker_available() {
-        eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
+    if !docker_or_skip() {
         return;
     }
     for topology in [&DIRECT, &THROUGH_A_ROUTER] {
@@ -216,8 +231,7 @@ fn compose_through_a_router_trains_over_tls_refuses_actors_without_their_rights_
 }
 
 fn deployment(topology: &Topology) {
-    if !docker_available() {
-        eprintln!("skipped: no Docker engine or docker-compose answers (`docker info`)");
+    if !docker_or_skip() {
         return;
     }
     let _one = ONE_DEPLOYMENT.lock().unwrap_or_else(|p| p.into_inner());

@@ -405,6 +405,71 @@ fn learner_and_two_actors_train_evaluate_checkpoint_and_survive_a_killed_actor()
     assert_eq!(rows[0][8], 1.0, "the first step is a high-level decision");
 }
 
+/// The rows of a run's metrics.csv as written, without their wall time and without the
+/// wall-clock keys ([`csr_learner::metrics::keys::is_wall_clock`]): `env_step,key,value`.
+fn reproducible_rows(run_dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let [step, _wall, key, value] = line.splitn(4, ',').collect::<Vec<_>>()[..] else {
+                panic!("a metrics row of four fields: {line}");
+            };
+            let keep = !csr_learner::metrics::keys::is_wall_clock(key);
+            keep.then(|| format!("{step},{key},{value}"))
+        })
+        .collect()
+}
+
+#[test]
+fn a_lockstep_run_repeats_itself_bit_for_bit() {
+    let dir = scratch("lockstep");
+    let config = small_config(&dir);
+    let train = |name: &str| {
+        let run_dir = dir.join(name);
+        let out = Command::new(CSR)
+            .args(["train", "--lockstep", "--config", config.to_str().unwrap()])
+            .args(["--steps", "3000", "--seed", "3"])
+            .args(["--run-dir", run_dir.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{name}: {stderr}");
+        reproducible_rows(&run_dir)
+    };
+    let (first, second) = (train("first"), train("second"));
+    // Everything Algorithm 1 does is in them: TD3 at both levels, the representation, RND,
+    // the maze's diagnostics and the evaluations.
+    for key in [
+        ",losses/low_critic_loss,",
+        ",losses/high_critic_loss,",
+        ",losses/repr_loss,",
+        ",losses/rnd_loss,",
+        ",diagnostics/grid_phi_to_xy_r2,",
+        ",eval/success_rate,",
+    ] {
+        assert!(
+            first.iter().any(|row| row.contains(key)),
+            "no {key} row in the first run"
+        );
+    }
+    for (k, (a, b)) in first.iter().zip(&second).enumerate() {
+        assert_eq!(a, b, "row {k} of the two runs");
+    }
+    assert_eq!(first.len(), second.len());
+
+    // It runs one actor: asking for more is the flag's fault.
+    let out = Command::new(CSR)
+        .args(["train", "--lockstep", "--actors", "2"])
+        .args(["--config", config.to_str().unwrap()])
+        .args(["--run-dir", dir.join("refused").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--lockstep runs one actor"), "{stderr}");
+}
+
 #[test]
 fn a_bad_config_exits_with_code_2_naming_the_key() {
     let dir = scratch("bad-config");
@@ -472,6 +537,18 @@ fn a_bad_override_or_a_switch_the_task_cannot_take_exits_with_code_2() {
             "reacher3d",
             "hierarchy.hindsight_goals=4",
             "hierarchy.hindsight_goals",
+        ),
+        (
+            "halfcheetah-hurdle",
+            "hierarchy.low_level_sees_xy=false",
+            "hierarchy.low_level_sees_xy",
+        ),
+        // Issue 35: a size no machine holds is refused before the run folder exists (it used
+        // to abort with a failed allocation after making it).
+        (
+            "pointmaze-u",
+            "td3.low_buffer_size=1000000000000",
+            "key `td3.low_buffer_size`: its replay takes 80000000000000 bytes",
         ),
     ] {
         let path = repo().join("configs").join(format!("{config}.toml"));
@@ -629,6 +706,21 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         let mut extreme = episode("tester", 1);
         extreme.observations.iter_mut().for_each(|v| *v = 3e38);
         mine.put(&extreme).await.unwrap();
+        // ... in the actions and in the running subgoals, which turned the low critic's loss
+        // NaN and ended the run (issue 35), and a chunk longer than an episode of the task,
+        // which froze the learner and overwrote its replay.
+        let mut huge_actions = episode("tester", 4);
+        huge_actions.actions[3] = 3e38;
+        mine.put(&huge_actions).await.unwrap();
+        let mut huge_subgoals = episode("tester", 5);
+        huge_subgoals.subgoals[7] = -3e38;
+        mine.put(&huge_subgoals).await.unwrap();
+        let too_long = csr_protocol::EpisodeChunk {
+            actor_id: "tester".into(),
+            episode_id: 6,
+            ..csr_protocol::bench::sample_chunk(&shapes, 100_000)
+        };
+        mine.put(&too_long).await.unwrap();
         // 3. Another actor's id on this actor's key.
         mine.put(&episode("someone-else", 2)).await.unwrap();
         // 4. An actor that never said hello, on its own key.
@@ -662,18 +754,18 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
             .await
             .unwrap();
         // A good episode after all that: the learner takes it and records its counters.
-        mine.put(&episode("tester", 3)).await.unwrap();
+        mine.put(&episode("tester", 7)).await.unwrap();
     });
     // The stats refusal may come after the last episode: the count is written at the next
     // metrics flush then.
     wait_for(
         "the refusals to be counted",
         Duration::from_secs(30),
-        || intake_counters(run_dir) == (6.0, (2 * STEPS) as f64),
+        || intake_counters(run_dir) == (9.0, (2 * STEPS) as f64),
     );
     let (rejected, low_size) = intake_counters(run_dir);
     assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
-    assert_eq!(rejected, 6.0, "log:\n{}", log_text(log));
+    assert_eq!(rejected, 9.0, "log:\n{}", log_text(log));
     assert!(
         learner.try_wait().unwrap().is_none(),
         "the learner died; log:\n{}",
@@ -684,6 +776,9 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         "Duplicate",
         "Implausible",
         "observations holds 3e38",
+        "actions holds 3e38",
+        "subgoals holds -3e38",
+        "steps 0..100000 reach past the task's 500 steps",
         "Unannounced",
     ] {
         assert!(

@@ -1,6 +1,7 @@
 //! The actor process: joins a run over Zenoh, then runs training episodes with the newest
 //! bundle it has and publishes them, within the learner's credit; answers evaluation requests.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -71,6 +72,8 @@ struct Counters {
     /// learner's credit counts.
     joined_steps: u64,
     allowed_env_steps: u64,
+    /// The bundle version the next episode must run on ([`Credit::policy_version`]).
+    required_version: u64,
     throttled: Duration,
     started: Instant,
     /// Bundles that did not load or probed non-finite.
@@ -155,6 +158,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         episodes: 0,
         joined_steps: 0,
         allowed_env_steps: 0,
+        required_version: 0,
         throttled: Duration::ZERO,
         started: Instant::now(),
         refused_bundles: 0,
@@ -169,6 +173,8 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
 
     let mut learner_lost = false;
     let mut lost_since = Instant::now();
+    // Evaluation requests whose version has not come yet.
+    let mut deferred_evals: VecDeque<EvalRequest> = VecDeque::new();
     'episodes: loop {
         if stopping(&channels) {
             break;
@@ -263,6 +269,8 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     &mut counters,
                 ))?;
                 tracing::info!(actor = %id, version, "{}", rejoin_as.joined());
+                // The learner that asked for them is gone or counts this instance as new.
+                deferred_evals.clear();
                 silent_since = Instant::now();
                 if let Some(old) = left_session {
                     runtime.block_on(old.close());
@@ -272,19 +280,30 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                 take_bundle(&config, &bundle, &mut policies, &mut counters, id);
             }
             while let Some(request) = channels.eval_requests.try_recv()? {
+                deferred_evals.push_back(request);
+            }
+            // Each on the version it asks for or a newer one: the bundle may come after the
+            // request. Its own random numbers, so that when it runs leaves training alone.
+            while let Some(request) = deferred_evals
+                .front()
+                .filter(|r| r.policy_version <= policies.version())
+            {
                 let result = evaluate(
                     &mut task,
                     &mut policies,
                     &config,
                     id,
-                    &request,
+                    request,
                     0.0, // the paper's protocol: deterministic
-                    &mut rng,
+                    &mut StdRng::seed_from_u64(eval_seed(base_seed, request.id)),
                     &mut |_| {},
                 )?;
                 runtime.block_on(channels.eval_results.put(&result))?;
+                deferred_evals.pop_front();
             }
-            if counters.joined_steps < counters.allowed_env_steps {
+            if counters.joined_steps < counters.allowed_env_steps
+                && policies.version() >= counters.required_version
+            {
                 break;
             }
             if let Some(credit) = channels.credit.try_recv()?
@@ -292,6 +311,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             {
                 // Round again: a bundle sent with the credit is taken up first.
                 counters.allowed_env_steps = credit.allowed_env_steps;
+                counters.required_version = credit.policy_version;
                 silent_since = Instant::now();
                 continue;
             }
@@ -475,6 +495,7 @@ async fn rejoin(
     take_bundle(config, &bundle, policies, counters, &hello.actor_id);
     counters.joined_steps = 0;
     counters.allowed_env_steps = 0;
+    counters.required_version = 0;
     Ok((fresh, bundle.version))
 }
 
@@ -500,6 +521,12 @@ fn take_bundle(
             );
         }
     }
+}
+
+/// The seed of the random numbers of evaluation request `request_id` (goals where the task
+/// draws them), from the actor's episode seed base.
+fn eval_seed(base_seed: u64, request_id: u64) -> u64 {
+    base_seed ^ request_id.wrapping_mul(0x9e37_79b9_7f4a_7c15)
 }
 
 /// The base of an actor's episode seeds: the run seed mixed with the actor id (FNV-1a), so

@@ -10,7 +10,7 @@ use csr_agent::networks;
 use csr_agent::representation::CausalEncoder;
 use csr_agent::rnd::Rnd;
 use csr_agent::sac::{SacPolicy, SacSpec};
-use csr_agent::subgoal_space::{SubgoalEncoder, SubgoalTrack};
+use csr_agent::subgoal_space::{self, SubgoalEncoder, SubgoalTrack};
 use csr_agent::td3::{ActionBounds, PolicyNet, PolicySpec};
 use csr_config::{Config, Method};
 use csr_protocol::{Bundle, CountSnapshot, Shapes, SubgoalCandidates};
@@ -182,6 +182,8 @@ pub struct TwoLevelPolicies {
     rnd: Rnd,
     exploration: Box<dyn Exploration>,
     input: Vec<f32>,
+    /// `hierarchy.low_level_sees_xy`.
+    low_sees_xy: bool,
 }
 
 impl TwoLevelPolicies {
@@ -218,6 +220,7 @@ impl TwoLevelPolicies {
                 candidates_from_wire(&bundle.candidates),
             ),
             input: Vec::new(),
+            low_sees_xy: config.hierarchy.low_level_sees_xy,
         };
         policies.probe(&bundle.shapes)?;
         Ok(policies)
@@ -254,11 +257,14 @@ impl TwoLevelPolicies {
             .expect("observation sizes are checked against the bundle's shapes")
     }
 
-    /// `pi_l(s, sg)`, deterministic, in [-1, 1].
+    /// `pi_l(s, sg)`, deterministic, in [-1, 1]; the robot's xy hidden from it unless
+    /// `hierarchy.low_level_sees_xy`.
     pub fn low_action(&mut self, obs: &[f32], subgoal: &[f32]) -> Vec<f32> {
         self.input.clear();
         self.input.extend_from_slice(obs);
         self.input.extend_from_slice(subgoal);
+        let width = self.input.len();
+        subgoal_space::low_level_view(&mut self.input, width, self.low_sees_xy);
         self.low.act(&self.input).expect("checked shapes")
     }
 

@@ -203,6 +203,19 @@ pub fn low_level_reward(next_subgoal: &[f32]) -> f32 {
     -next_subgoal.iter().map(|x| x * x).sum::<f32>().sqrt()
 }
 
+/// The low level's view of its inputs: with `sees_xy` false (`hierarchy.low_level_sees_xy`),
+/// the first two numbers of each `width`-wide row, the robot's xy in every maze task, set to
+/// 0; rows unchanged otherwise. Every low-level input goes through here, the actor's and the
+/// learner's batches alike.
+pub fn low_level_view(rows: &mut [f32], width: usize, sees_xy: bool) {
+    if sees_xy {
+        return;
+    }
+    for row in rows.chunks_exact_mut(width) {
+        row[..2].fill(0.0);
+    }
+}
+
 /// The first two numbers of each `obs_dim`-wide row: the robot's xy in every maze task.
 pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
     if obs_dim < 2 {
@@ -220,6 +233,15 @@ pub fn xy_rows(obs: &[f32], obs_dim: usize) -> Result<Vec<f32>, AgentError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_low_level_view_hides_only_the_first_two_numbers_of_each_row() {
+        let mut rows = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
+        low_level_view(&mut rows, 4, true);
+        assert_eq!(rows, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        low_level_view(&mut rows, 4, false);
+        assert_eq!(rows, [0.0, 0.0, 3.0, 4.0, 0.0, 0.0, 7.0, 8.0]);
+    }
 
     #[test]
     fn a_subgoal_keeps_its_target_and_its_reward_is_the_distance_left() {

@@ -53,6 +53,11 @@ pub struct HierarchyConfig {
     /// critic initialised near 0 starts optimistic about every unvisited subgoal instead of
     /// pessimistic.
     pub segment_cost: f32,
+    /// Whether the low-level policy and critics see the robot's xy (true: the paper). False
+    /// zeroes the first two numbers of every state in their input, as HRAC's (`no_xy`) and
+    /// HIGL's controllers do, so that a gait learnt near the start holds anywhere: the
+    /// subgoal, relative to phi_c(s), still tells where to go. Maze tasks only.
+    pub low_level_sees_xy: bool,
 }
 
 impl Default for HierarchyConfig {
@@ -64,6 +69,7 @@ impl Default for HierarchyConfig {
             correction_candidates: 10,
             hindsight_goals: 0,
             segment_cost: 0.0,
+            low_level_sees_xy: true,
         }
     }
 }
@@ -210,8 +216,14 @@ pub struct RepresentationConfig {
     /// priority set of `priority_fraction` of all stored states would give), or `priority`
     /// (the priority set alone, HESS).
     pub stability_sampling: StabilitySampling,
-    /// Update the representation every f episodes (Table II: 100).
+    /// Update the representation every f episodes (Table II: 100); ignored when
+    /// `update_every_steps` is above 0.
     pub update_every_episodes: u64,
+    /// 0 (the paper): rounds every `update_every_episodes` episodes. Above 0: a round after
+    /// each episode that passes a multiple of this many env steps, so that every run gets
+    /// the same representation training per env step, whether its episodes end early at the
+    /// goal or run to their time limit.
+    pub update_every_steps: u64,
     /// Gradient steps of L_repr in one representation update round.
     pub updates_per_round: usize,
     /// Minibatch size of one representation gradient step.
@@ -249,6 +261,7 @@ impl Default for RepresentationConfig {
             priority_fraction: 0.3,
             stability_sampling: StabilitySampling::Union,
             update_every_episodes: 100,
+            update_every_steps: 0,
             updates_per_round: 100,
             batch_size: 128,
             dynamics_heads: 4,

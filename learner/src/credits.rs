@@ -132,6 +132,7 @@ mod tests {
             actor_id: "a".into(),
             instance: 7,
             allowed_env_steps: 500,
+            policy_version: 0,
         };
         board.set(credit.clone());
         // This thread sleeps, as the learner's loop does not call in during a training round.

@@ -7,8 +7,15 @@
 //!   and distance left, the share of high-level actions on the subgoal bound, and the
 //!   high-level reward split into its external and intrinsic parts;
 //! - how well the learned `phi_c` explains the robot's xy and back ([`affine_r2`]): R^2 of the
-//!   best affine map between the two over a sample of stored states.
+//!   best affine map between the two over a sample of stored states;
+//! - in a maze, `phi_c` over the whole maze and where training went ([`MazeProbe`]): the R^2 on
+//!   a grid of every free cell, the share of episodes that reach the goal's arm, and training
+//!   success by the goal's distance from the start.
 
+use std::collections::BTreeMap;
+
+use csr_tasks::Task;
+use csr_tasks::maze::Maze;
 use nalgebra::DMatrix;
 
 use crate::assembly::Episode;
@@ -126,6 +133,131 @@ pub fn affine_r2(x: &[f32], x_dim: usize, y: &[f32], y_dim: usize) -> Option<f64
     (total > 0.0).then(|| 1.0 - residual / total)
 }
 
+/// Points per cell edge of the maze grid ([`MazeProbe`]): `csr plot subgoals`'s default.
+pub const GRID_POINTS_PER_CELL: usize = 5;
+
+/// A maze run measured against the maze itself rather than against its replay: `phi_c` over
+/// the robot placed at rest on a grid of every free cell ([`Maze::free_cell_grid`], the
+/// picture `csr plot subgoals` draws), and where the training episodes went.
+///
+/// - `grid_phi_to_xy_r2`: R^2 of the best affine map from `phi_c` of the grid's states to
+///   their xy ([`affine_r2`]). The replay's states cover only where the robot has been, so a
+///   map folded over the unvisited arms scores well there and badly here.
+/// - `goal_arm_share`: the share of training episodes in which the robot entered the goal's
+///   arm, the cells within a third of the start's distance from the evaluation goal's cell
+///   (AntMaze-U: the top corridor).
+/// - training success by the training goal's distance from the start in cells along the maze
+///   ([`MazeProbe::drain_into`]): how far out the agent's competence reaches.
+#[derive(Debug, Clone)]
+pub struct MazeProbe {
+    maze: Maze,
+    obs_dim: usize,
+    /// The robot at rest on the grid: observations, row-major.
+    grid_states: Vec<f32>,
+    /// The grid's xy, row-major `[points, 2]`.
+    grid_xy: Vec<f32>,
+    /// Per cell, its distance from the start (`None`: a wall or cut off).
+    from_start: Vec<Vec<Option<usize>>>,
+    /// Per cell, whether it is in the goal's arm.
+    in_goal_arm: Vec<Vec<bool>>,
+    /// Per goal distance from the start: (episodes, successes) since the last drain.
+    by_goal_distance: BTreeMap<usize, (u64, u64)>,
+    episodes: u64,
+    reached_goal_arm: u64,
+}
+
+impl MazeProbe {
+    /// The probe of `task`'s maze with `per_cell x per_cell` points in each free cell; `None`
+    /// for a task without a maze or one whose layout has no evaluation-goal cell.
+    pub fn new(task: &mut Task, per_cell: usize) -> Option<Self> {
+        let maze = task.maze()?.clone();
+        let goal = maze.goal_cell()?;
+        let from_start = maze.distances_from(maze.start(), &[]);
+        let to_goal = maze.distances_from(goal, &[]);
+        let arm = from_start[goal.0][goal.1]? / 3;
+        let in_goal_arm = to_goal
+            .iter()
+            .map(|row| row.iter().map(|d| d.is_some_and(|d| d <= arm)).collect())
+            .collect();
+        let grid = maze.free_cell_grid(per_cell);
+        let mut grid_states = Vec::new();
+        for point in &grid {
+            grid_states.extend(task.place_robot(point.xy));
+        }
+        let obs_dim = grid_states.len() / grid.len().max(1);
+        let grid_xy = grid.iter().flat_map(|p| p.xy.map(|v| v as f32)).collect();
+        Some(Self {
+            maze,
+            obs_dim,
+            grid_states,
+            grid_xy,
+            from_start,
+            in_goal_arm,
+            by_goal_distance: BTreeMap::new(),
+            episodes: 0,
+            reached_goal_arm: 0,
+        })
+    }
+
+    /// The width of the task's observations.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// The grid's observations (row-major), for the encoder to map.
+    pub fn grid_states(&self) -> &[f32] {
+        &self.grid_states
+    }
+
+    /// `grid_phi_to_xy_r2` from `z`, the encoder's `dim`-wide image of [`Self::grid_states`].
+    pub fn grid_r2(&self, z: &[f32], dim: usize) -> Option<f64> {
+        affine_r2(z, dim, &self.grid_xy, 2)
+    }
+
+    /// Adds a training episode: its goal's distance and outcome, and whether the robot (the
+    /// first two numbers of each observation) entered the goal's arm.
+    pub fn add_episode(&mut self, episode: &Episode) {
+        let cell = |x: f32, y: f32| self.maze.cell_at([f64::from(x), f64::from(y)]);
+        let reached = episode
+            .observations
+            .chunks_exact(self.obs_dim)
+            .filter_map(|row| cell(row[0], row[1]))
+            .any(|(i, j)| self.in_goal_arm[i][j]);
+        self.episodes += 1;
+        self.reached_goal_arm += u64::from(reached);
+        let distance = match episode.goal.as_slice() {
+            [x, y, ..] => cell(*x, *y).and_then(|(i, j)| self.from_start[i][j]),
+            _ => None,
+        };
+        if let Some(distance) = distance {
+            let (episodes, successes) = self.by_goal_distance.entry(distance).or_default();
+            *episodes += 1;
+            *successes += u64::from(episode.success);
+        }
+    }
+
+    /// `goal_arm_share` into `diagnostics` and the training success per goal distance (in
+    /// cells, nearest first) into `by_goal_distance`, over the episodes added since the last
+    /// drain (nothing when there were none); then starts afresh.
+    pub fn drain_into(
+        &mut self,
+        diagnostics: &mut Vec<(&'static str, f32)>,
+        by_goal_distance: &mut Vec<(usize, f32)>,
+    ) {
+        if self.episodes > 0 {
+            let share = self.reached_goal_arm as f64 / self.episodes as f64;
+            diagnostics.push(("goal_arm_share", share as f32));
+        }
+        by_goal_distance.extend(
+            self.by_goal_distance
+                .iter()
+                .map(|(d, (n, s))| (*d, (*s as f64 / *n as f64) as f32)),
+        );
+        self.by_goal_distance.clear();
+        (self.episodes, self.reached_goal_arm) = (0, 0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -211,5 +343,90 @@ mod tests {
         let mut again = Vec::new();
         stats.drain_into(&mut again);
         assert!(again.is_empty(), "drained");
+    }
+
+    fn pointmaze_probe(per_cell: usize) -> MazeProbe {
+        let mut task = csr_tasks::make("pointmaze-u", csr_tasks::TaskOptions::default()).unwrap();
+        MazeProbe::new(&mut task, per_cell).unwrap()
+    }
+
+    /// The grid's observations mapped by `encode`, a hand-made encoder of each state's xy.
+    fn encoded(probe: &MazeProbe, encode: impl Fn(f32, f32) -> [f32; 2]) -> Vec<f32> {
+        probe
+            .grid_states()
+            .chunks_exact(probe.obs_dim)
+            .flat_map(|row| encode(row[0], row[1]))
+            .collect()
+    }
+
+    #[test]
+    fn the_grid_r2_is_one_for_an_affine_encoder_and_low_for_a_fold() {
+        let probe = pointmaze_probe(5);
+        // Seven cells of 25 points; the placed robot's observation starts with its xy.
+        assert_eq!(probe.grid_states().len() / probe.obs_dim, 175);
+        let affine = encoded(&probe, |x, y| [0.5 * x - 2.0 * y + 3.0, x + y - 1.0]);
+        let r2 = probe.grid_r2(&affine, 2).unwrap();
+        assert!((r2 - 1.0).abs() < 1e-9, "affine: {r2}");
+        // The U folded: both arms onto one (y -> |y - 4|, x kept). The best affine map back
+        // to xy explains x and none of y's spread between the arms.
+        let folded = encoded(&probe, |x, y| [x, (y - 4.0).abs()]);
+        let r2 = probe.grid_r2(&folded, 2).unwrap();
+        assert!((0.3..0.8).contains(&r2), "folded: {r2}");
+        // A constant map explains nothing: R^2 0 (up to rounding), never above it.
+        let constant = encoded(&probe, |_, _| [1.0, 2.0]);
+        assert!(probe.grid_r2(&constant, 2).unwrap().abs() < 1e-9);
+    }
+
+    /// A training episode of PointMaze-U's shape (observations 7 wide, xy first) through
+    /// `path` (xy per state) towards `goal`.
+    fn maze_episode(path: &[[f32; 2]], goal: [f32; 2], success: bool) -> Episode {
+        let steps = path.len() - 1;
+        let observation = |p: &[f32; 2]| [p[0], p[1], 0.0, 0.0, 0.0, 0.0, 0.0];
+        Episode {
+            actor_id: "a".into(),
+            episode_id: 0,
+            chunk_index: 0,
+            last: true,
+            policy_version: 1,
+            seed: 0,
+            first_step: 0,
+            goal: goal.to_vec(),
+            observations: path.iter().flat_map(observation).collect(),
+            actions: vec![0.0; 2 * steps],
+            rewards: vec![0.0; steps],
+            intrinsic_rewards: vec![0.0; steps],
+            subgoals: vec![0.0; 2 * steps],
+            high_level: Vec::new(),
+            success,
+            terminated: success,
+            truncated: !success,
+        }
+    }
+
+    #[test]
+    fn training_success_by_goal_distance_and_the_goal_arm_share_by_hand() {
+        let mut probe = pointmaze_probe(1);
+        assert_eq!(probe.obs_dim, 7);
+        // PointMaze-U: cells of 4, start (0, 0), the U's cells 0-6 from the start, the goal's
+        // arm the top corridor: (0, 8), (4, 8), (8, 8), 0-2 from the goal (6 / 3 = 2).
+        // 1. Stays in the start cell, goal one cell east: fails.
+        probe.add_episode(&maze_episode(&[[0.0, 0.0], [1.0, 0.0]], [4.0, 0.0], false));
+        // 2. Walks to the goal one cell east: succeeds.
+        probe.add_episode(&maze_episode(&[[0.0, 0.0], [3.9, 0.5]], [4.0, 0.0], true));
+        // 3. Up the right arm into the top corridor at (7, 8), goal (0, 8): fails, but
+        //    reached the arm.
+        let up = [[0.0, 0.0], [8.0, 0.0], [8.0, 4.0], [7.0, 8.0]];
+        probe.add_episode(&maze_episode(&up, [0.5, 7.5], false));
+        // 4. Only up the right arm (8, 4), not into the corridor: goal (8, 4), succeeds.
+        let right = [[0.0, 0.0], [8.0, 0.0], [8.0, 4.0]];
+        probe.add_episode(&maze_episode(&right, [8.0, 4.0], true));
+        let (mut diagnostics, mut by_distance) = (Vec::new(), Vec::new());
+        probe.drain_into(&mut diagnostics, &mut by_distance);
+        assert_eq!(diagnostics, [("goal_arm_share", 0.25)]);
+        assert_eq!(by_distance, [(1, 0.5), (3, 1.0), (6, 0.0)]);
+        // Drained: nothing until the next episode.
+        let (mut diagnostics, mut by_distance) = (Vec::new(), Vec::new());
+        probe.drain_into(&mut diagnostics, &mut by_distance);
+        assert!(diagnostics.is_empty() && by_distance.is_empty());
     }
 }

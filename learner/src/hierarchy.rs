@@ -9,6 +9,9 @@
 //! r_t      = -|| phi_c(s_t) + sg_t - phi_c(s_{t+1}) ||_2  = -|| sg_{t+1} ||_2
 //! obs      = [s_t | sg_t],   next_obs = [s_{t+1} | sg_{t+1}]
 //! ```
+//!
+//! With `hierarchy.low_level_sees_xy = false` the robot's xy in `s_t` and `s_{t+1}` of the
+//! TD3 inputs is 0 ([`subgoal_space::low_level_view`]); the relabelling reads the whole states.
 
 use csr_agent::AgentError;
 use csr_agent::subgoal_space::{self, SubgoalEncoder};
@@ -21,6 +24,8 @@ use crate::replay::{Batch, ReplayBuffer, ReplaySpec, concat_rows};
 pub struct LowLevelBatch {
     raw: Batch,
     subgoal_dim: usize,
+    /// `hierarchy.low_level_sees_xy` ([`subgoal_space::low_level_view`]).
+    sees_xy: bool,
     next_subgoal: Vec<f32>,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
@@ -29,11 +34,13 @@ pub struct LowLevelBatch {
 }
 
 impl LowLevelBatch {
-    /// An empty batch for a low-level replay of `spec` (`extra_dim` = subgoal dimension).
-    pub fn new(spec: &ReplaySpec) -> Self {
+    /// An empty batch for a low-level replay of `spec` (`extra_dim` = subgoal dimension),
+    /// whose TD3 inputs hide the robot's xy unless `sees_xy`.
+    pub fn new(spec: &ReplaySpec, sees_xy: bool) -> Self {
         Self {
             raw: Batch::new(spec),
             subgoal_dim: spec.extra_dim,
+            sees_xy,
             next_subgoal: Vec::new(),
             obs: Vec::new(),
             next_obs: Vec::new(),
@@ -72,6 +79,9 @@ impl LowLevelBatch {
             k,
             &mut self.next_obs,
         );
+        for rows in [&mut self.obs, &mut self.next_obs] {
+            subgoal_space::low_level_view(rows, obs_dim + k, self.sees_xy);
+        }
         Ok(())
     }
 
@@ -159,7 +169,7 @@ mod tests {
             done: false,
             extra: &[3.0, 1.0],
         });
-        let mut batch = LowLevelBatch::new(&spec);
+        let mut batch = LowLevelBatch::new(&spec, true);
         let mut rng = StdRng::seed_from_u64(0);
         let subgoals = representation.subgoal_encoder();
         batch.sample(&replay, &subgoals, 3, &mut rng).unwrap();
@@ -171,6 +181,18 @@ mod tests {
             assert_eq!(&td3.next_obs[row * 5..][..5], &[2.0, 4.0, 7.0, 2.0, -1.0]);
             assert_eq!(td3.action[row], 0.5);
             assert_eq!(td3.done[row], 0.0, "low-level transitions never end");
+        }
+
+        // Without xy (`hierarchy.low_level_sees_xy = false`) the inputs lose the first two
+        // numbers of each state, and the rewards and subgoals, read from the whole states,
+        // stay as they were.
+        let mut hidden = LowLevelBatch::new(&spec, false);
+        hidden.sample(&replay, &subgoals, 3, &mut rng).unwrap();
+        let td3 = hidden.td3();
+        for row in 0..3 {
+            assert!((td3.reward[row] + 5f32.sqrt()).abs() < 1e-6);
+            assert_eq!(&td3.obs[row * 5..][..5], &[0.0, 0.0, 7.0, 3.0, 1.0]);
+            assert_eq!(&td3.next_obs[row * 5..][..5], &[0.0, 0.0, 7.0, 2.0, -1.0]);
         }
     }
 
@@ -212,7 +234,7 @@ mod tests {
                 extra: &[t as f32, 1.0],
             });
         }
-        let mut batch = LowLevelBatch::new(&spec);
+        let mut batch = LowLevelBatch::new(&spec, true);
         let mut rng = StdRng::seed_from_u64(3);
         batch.sample(&replay, &subgoals, 32, &mut rng).unwrap();
         let td3 = batch.td3();

@@ -32,6 +32,11 @@ pub struct Limits {
     pub intrinsic_max: f32,
     /// `|a_i|` of every high-level decision at most this (`hierarchy.subgoal_range`).
     pub subgoal_bound: f32,
+    /// `|a_i|` of every low-level (or flat) action at most this: the task's `[-1, 1]` and its
+    /// [`csr_tasks::ACTION_TOLERANCE`].
+    pub action_bound: f32,
+    /// The steps of an episode ([`TaskSpec::max_episode_steps`]): no chunk reaches past them.
+    pub max_episode_steps: usize,
 }
 
 impl Limits {
@@ -42,6 +47,8 @@ impl Limits {
             reward_range: (spec.reward_range.0 as f32, spec.reward_range.1 as f32),
             intrinsic_max: config.exploration.intrinsic_reward_max,
             subgoal_bound: config.hierarchy.subgoal_range,
+            action_bound: 1.0 + csr_tasks::ACTION_TOLERANCE,
+            max_episode_steps: spec.max_episode_steps,
         }
     }
 
@@ -60,7 +67,19 @@ impl Limits {
             Some(v) => Err(format!("{field} holds {v:?}, outside [{lo}, {hi}]")),
             None => Ok(()),
         };
+        let end = chunk.first_step as usize + chunk.steps();
+        if end > self.max_episode_steps {
+            return Err(format!(
+                "steps {}..{end} reach past the task's {} steps of an episode",
+                chunk.first_step, self.max_episode_steps
+            ));
+        }
         beyond("observations", &chunk.observations, self.observation_bound)?;
+        beyond("actions", &chunk.actions, self.action_bound)?;
+        // The running subgoal z_s + sg - z_t between decisions: the bound on sg plus two points
+        // of phi, for which the observation bound is a generous ceiling (as for candidates).
+        let running = self.subgoal_bound + 2.0 * self.observation_bound;
+        beyond("subgoals", &chunk.subgoals, running)?;
         beyond("goal", &chunk.goal, self.observation_bound)?;
         outside("rewards", &chunk.rewards, self.reward_range)?;
         outside(
@@ -125,6 +144,8 @@ mod tests {
             reward_range: (0.0, 1.0),
             intrinsic_max: 0.8,
             subgoal_bound: 10.0,
+            action_bound: 1.0,
+            max_episode_steps: 500,
         }
     }
 
@@ -157,11 +178,24 @@ mod tests {
 
     #[test]
     fn values_at_the_limits_pass_and_beyond_them_are_named() {
-        // Every value of `chunk()` sits on or inside a limit; the running subgoal (30) is not
-        // bounded (it moves with phi_c between decisions).
+        // Every value of `chunk()` sits on or inside a limit; the running subgoal (30) moves
+        // with phi_c between decisions, so only its sum with two points of phi is bounded.
         limits().check(&chunk()).unwrap();
+        let mut last_step = chunk();
+        last_step.first_step = 499;
+        limits().check(&last_step).unwrap();
         type Edit = fn(&mut EpisodeChunk);
-        let cases: [(Edit, &str); 8] = [
+        let cases: [(Edit, &str); 12] = [
+            (|c| c.actions[0] = 3e38, "actions holds 3e38"),
+            (|c| c.actions[0] = -1.01, "actions holds -1.01"),
+            (
+                |c| c.subgoals[1] = -3e38,
+                "subgoals holds -3e38, beyond the bound 210",
+            ),
+            (
+                |c| c.first_step = 500,
+                "steps 500..501 reach past the task's 500 steps",
+            ),
             (|c| c.observations[2] = 3e38, "observations holds 3e38"),
             (|c| c.goal[1] = -101.0, "goal holds -101.0"),
             (|c| c.rewards[0] = 1.5, "rewards holds 1.5, outside [0, 1]"),

@@ -70,6 +70,11 @@ pub struct LearnerOptions {
     pub resume: bool,
     /// Where the networks train (`--device`; actors always run on the CPU).
     pub backend: Backend,
+    /// Lockstep mode (`--lockstep`): credit for one episode at a time, granted once the
+    /// learner has trained on the last one and no evaluation is out, and naming the version
+    /// the actor must hold ([`Credit::policy_version`]). With one actor a run is then a
+    /// function of its config and seed.
+    pub lockstep: bool,
 }
 
 /// What the learner did, when it stops.
@@ -150,6 +155,8 @@ struct Channels {
 /// The learner process's state between messages.
 struct Learner<'a> {
     config: &'a Config,
+    /// [`LearnerOptions::lockstep`].
+    lockstep: bool,
     runtime: tokio::runtime::Runtime,
     channels: Channels,
     trainer: Trainer,
@@ -294,6 +301,7 @@ impl<'a> Learner<'a> {
         );
         Ok(Self {
             config,
+            lockstep: options.lockstep,
             runtime,
             channels,
             trainer,
@@ -509,6 +517,10 @@ impl<'a> Learner<'a> {
         for (term, value) in &report.diagnostics {
             metrics.scalar(&keys::diagnostic(term), step, f64::from(*value))?;
         }
+        for (cells, value) in &report.success_by_goal_distance {
+            let key = keys::train_success_by_goal_distance(*cells);
+            metrics.scalar(&key, step, f64::from(*value))?;
+        }
         self.updates_since.1 += report.low_updates + report.high_updates;
         if report.changed_weights() {
             let bundle = self.trainer.bundle()?;
@@ -612,16 +624,23 @@ impl<'a> Learner<'a> {
             0 => u64::MAX,
             total => total.saturating_sub(self.trainer.env_steps()),
         };
-        let share = self
-            .trainer
-            .rate()
-            .share(self.actors.len(), left)
-            .min(self.credit_window);
+        // Lockstep: one episode past what was received (each received episode has had its
+        // round by now), on this round's weights, and none while an evaluation is out: its
+        // episodes come before the next training episode.
+        let (share, policy_version) = match self.lockstep {
+            true if self.pending_eval.is_some() => return,
+            true => (u64::from(left > 0), self.trainer.version()),
+            false => {
+                let share = self.trainer.rate().share(self.actors.len(), left);
+                (share.min(self.credit_window), 0)
+            }
+        };
         for (id, actor) in &self.actors {
             self.channels.credits.set(Credit {
                 actor_id: id.clone(),
                 instance: actor.instance,
                 allowed_env_steps: actor.received_steps.saturating_add(share),
+                policy_version,
             });
         }
         self.credits_due = false;

@@ -36,18 +36,27 @@ pub struct OffPolicyCorrection {
     candidates: usize,
     range: f32,
     low_bounds: ActionBounds,
+    /// `hierarchy.low_level_sees_xy`: the low level's inputs as its policy was trained on them.
+    low_sees_xy: bool,
 }
 
 impl OffPolicyCorrection {
     /// A correction trying `candidates` (>= 2) subgoals within `[-range, range]`, for low-level
-    /// actions within `low_bounds`.
-    pub fn new(segment: Segment, candidates: usize, range: f32, low_bounds: ActionBounds) -> Self {
+    /// actions within `low_bounds` (by a policy that sees the robot's xy when `low_sees_xy`).
+    pub fn new(
+        segment: Segment,
+        candidates: usize,
+        range: f32,
+        low_bounds: ActionBounds,
+        low_sees_xy: bool,
+    ) -> Self {
         assert!(candidates >= 2, "the stored subgoal and the displacement");
         Self {
             segment,
             candidates,
             range,
             low_bounds,
+            low_sees_xy,
         }
     }
 
@@ -127,6 +136,7 @@ impl OffPolicyCorrection {
                 }
             }
         }
+        subgoal_space::low_level_view(&mut inputs, od + sd, self.low_sees_xy);
         let predicted = low_policy(&inputs)?;
 
         let mut changed = 0;
@@ -228,7 +238,13 @@ mod tests {
     }
 
     fn correction(candidates: usize) -> OffPolicyCorrection {
-        OffPolicyCorrection::new(SEGMENT, candidates, 10.0, ActionBounds::symmetric(2, 1.0))
+        OffPolicyCorrection::new(
+            SEGMENT,
+            candidates,
+            10.0,
+            ActionBounds::symmetric(2, 1.0),
+            true,
+        )
     }
 
     #[test]

@@ -86,6 +86,13 @@ pub struct ReplaySpec {
 }
 
 impl ReplaySpec {
+    /// The bytes a buffer of this spec allocates when it is made: `capacity` rows of `obs`,
+    /// `next_obs`, `action`, `extra`, the reward and the done flag, in f32.
+    pub fn bytes(&self) -> u128 {
+        let row = 2 * self.obs_dim + self.action_dim + self.extra_dim + 2;
+        4 * row as u128 * self.capacity as u128
+    }
+
     fn widths(&self) -> (usize, usize, usize) {
         (self.obs_dim, self.action_dim, self.extra_dim)
     }

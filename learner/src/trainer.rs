@@ -44,6 +44,10 @@ pub struct RoundReport {
     /// `(key, value)` pairs for `diagnostics/...`, every representation round
     /// ([`crate::diagnostics`]).
     pub diagnostics: Vec<(&'static str, f32)>,
+    /// Maze tasks, every representation round: the training success of the round's episodes
+    /// by their goal's distance from the start, in cells along the maze (nearest first), as
+    /// `diagnostics/train_success_goal_<d>_cells` ([`crate::diagnostics::MazeProbe`]).
+    pub success_by_goal_distance: Vec<(usize, f32)>,
 }
 
 impl RoundReport {
@@ -82,6 +86,29 @@ impl HighLevelSchedule {
         let owed = (self.carry + 1e-9).floor();
         self.carry -= owed;
         owed as u64
+    }
+}
+
+/// Where the run is at an update round, for the schedules of its periodic rounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Progress {
+    /// Episodes received.
+    episodes: u64,
+    /// Env steps received at the round before this one.
+    steps_before: u64,
+    /// Env steps received.
+    steps: u64,
+}
+
+impl Progress {
+    /// Whether a round counted in episodes (`every_episodes`) or, when `every_steps` > 0, in
+    /// env steps is due: `episodes` is a multiple of `every_episodes`, or the env steps since
+    /// the last round passed a multiple of `every_steps`.
+    fn due(&self, every_episodes: u64, every_steps: u64) -> bool {
+        match every_steps {
+            0 => self.episodes.is_multiple_of(every_episodes),
+            every => self.steps / every > self.steps_before / every,
+        }
     }
 }
 
@@ -126,6 +153,8 @@ pub struct Trainer {
     rate: RateLimiter,
     episodes: u64,
     version: u64,
+    /// Env steps received at the last update round, for the schedules counted in env steps.
+    steps_at_last_round: u64,
     /// Drawn when the trainer is built (a restored one draws a new one): the bundles'
     /// `learner_instance`.
     instance: u64,
@@ -159,10 +188,26 @@ impl Trainer {
             rate,
             episodes: 0,
             version: 0,
+            steps_at_last_round: 0,
             instance: rand::random(),
             shapes,
             config: config.clone(),
         })
+    }
+
+    /// The bytes each replay buffer of a run of `config` on `shapes` takes, with the key that
+    /// sets its size: known before the buffers are made, so that a size the machine cannot
+    /// hold is refused before anything starts.
+    pub fn replay_bytes(config: &Config, shapes: &Shapes) -> Vec<(&'static str, u128)> {
+        if config.method.is_hierarchical() {
+            let (low, high) = two_level::replay_specs(config, shapes);
+            vec![
+                ("td3.low_buffer_size", low.bytes()),
+                ("td3.high_buffer_size", high.bytes()),
+            ]
+        } else {
+            vec![("sac.buffer_size", flat::replay_spec(config, shapes).bytes())]
+        }
     }
 
     /// The run's config.
@@ -229,8 +274,14 @@ impl Trainer {
     /// policy. With 1 thread the same work runs in order here, to the same weights.
     pub fn train_round(&mut self) -> Result<RoundReport, AgentError> {
         let owed = self.rate.updates_owed();
+        let progress = Progress {
+            episodes: self.episodes,
+            steps_before: self.steps_at_last_round,
+            steps: self.rate.env_steps(),
+        };
+        self.steps_at_last_round = progress.steps;
         let report = match &mut self.agent {
-            Agent::TwoLevel(two) => two.train(owed, self.episodes, &self.config)?,
+            Agent::TwoLevel(two) => two.train(owed, progress, &self.config)?,
             Agent::Flat(flat) => flat.train(owed, &self.config)?,
         };
         self.rate.record_updates(report.low_updates);
@@ -344,6 +395,7 @@ impl Trainer {
             trainer.version = counters.version;
             trainer.rate.record_env_steps(counters.env_steps);
             trainer.rate.record_updates(counters.updates);
+            trainer.steps_at_last_round = counters.env_steps;
             trainer
         }))
     }
@@ -547,6 +599,55 @@ pub(crate) mod tests {
             ..td3
         };
         assert_eq!(schedule.owed(100, &off), 0);
+    }
+
+    #[test]
+    fn periodic_rounds_are_due_by_episodes_or_by_the_env_steps_they_pass() {
+        let at = |episodes, steps_before, steps| Progress {
+            episodes,
+            steps_before,
+            steps,
+        };
+        // By episodes (every_steps 0): every third episode, whatever the steps.
+        let due: Vec<bool> = (1..=6).map(|e| at(e, 0, 0).due(3, 0)).collect();
+        assert_eq!(due, [false, false, true, false, false, true]);
+        // By env steps, every 1000: a round after the episode that passes 1000, 2000, ...
+        assert!(!at(1, 0, 999).due(3, 1000));
+        assert!(
+            at(2, 999, 1000).due(3, 1000),
+            "reaching the multiple passes it"
+        );
+        assert!(
+            !at(3, 1000, 1999).due(3, 1000),
+            "episode 3 does not count here"
+        );
+        assert!(
+            at(4, 1999, 3500).due(3, 1000),
+            "one round for two multiples at once"
+        );
+        assert!(!at(5, 3500, 3999).due(3, 1000));
+    }
+
+    #[test]
+    fn representation_rounds_counted_in_env_steps_follow_the_steps_and_survive_a_restore() {
+        let (mut config, shapes) = every_part_trains();
+        config.representation.update_every_episodes = 1_000_000;
+        // Two of the test's episodes per round.
+        config.representation.update_every_steps = 2 * STEPS as u64;
+        let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
+        let mut rounds = Vec::new();
+        for id in 0..4 {
+            saved.ingest(&episode(id)).unwrap();
+            rounds.push(saved.train_round().unwrap().representation_updated);
+        }
+        assert_eq!(rounds, [false, true, false, true]);
+        let mut restored = restored_from(&saved, &config, shapes);
+        let mut after = Vec::new();
+        for id in 4..6 {
+            restored.ingest(&episode(id)).unwrap();
+            after.push(restored.train_round().unwrap().representation_updated);
+        }
+        assert_eq!(after, [false, true], "the restored run's schedule goes on");
     }
 
     #[test]

@@ -574,6 +574,11 @@ pub struct Credit {
     pub instance: u64,
     /// Total env steps the actor instance may have taken before starting another episode.
     pub allowed_env_steps: u64,
+    /// The bundle version the actor must hold before it starts the episode this credit
+    /// allows: in lockstep mode (`csr learner --lockstep`) the learner's version after the
+    /// round on the last episode it received, so that the next episode runs on those weights;
+    /// 0 (any version) otherwise.
+    pub policy_version: u64,
 }
 
 impl WireMessage for Credit {

@@ -48,6 +48,7 @@ fn every_message_type_round_trips() {
         actor_id: "actor-0".into(),
         instance: 99,
         allowed_env_steps: 20_000,
+        policy_version: 12,
     });
     round_trip(EvalRequest {
         id: 3,

@@ -146,36 +146,15 @@ struct SamplePoints {
 
 impl SamplePoints {
     fn over(maze: &Maze, per_cell: usize) -> Self {
-        let distances = maze.distances_from(maze.start(), &[]);
-        let farthest = distances
+        let grid = maze.free_cell_grid(per_cell);
+        let farthest = grid.iter().map(|p| p.distance).max().unwrap_or(0).max(1);
+        let xy = grid.iter().map(|p| p.xy).collect();
+        let progress = grid
             .iter()
-            .flatten()
-            .flatten()
-            .copied()
-            .max()
-            .unwrap_or(0)
-            .max(1);
-        // Points keep a tenth of a cell clear of the walls.
-        let spread = 0.8 * maze.scale();
-        let offsets: Vec<f64> = (0..per_cell)
-            .map(|k| ((k as f64 + 0.5) / per_cell as f64 - 0.5) * spread)
+            .map(|p| p.distance as f64 / farthest as f64)
             .collect();
-        let (mut xy, mut progress) = (Vec::new(), Vec::new());
-        for (i, row) in distances.iter().enumerate() {
-            for (j, distance) in row.iter().enumerate() {
-                let Some(distance) = distance else { continue };
-                let [cx, cy] = maze.center((i, j));
-                for dy in &offsets {
-                    for dx in &offsets {
-                        xy.push([cx + dx, cy + dy]);
-                        progress.push(*distance as f64 / farthest as f64);
-                    }
-                }
-            }
-        }
         let goal = maze
-            .cells_of(csr_tasks::maze::Cell::Goal)
-            .next()
+            .goal_cell()
             .map_or([0.0, 0.0], |cell| maze.center(cell));
         Self {
             xy,

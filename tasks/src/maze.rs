@@ -39,6 +39,17 @@ pub enum Cell {
 /// A grid cell index: `(row, column)`, row 0 at the bottom (smallest `y`).
 pub type CellIndex = (usize, usize);
 
+/// A point of [`Maze::free_cell_grid`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridPoint {
+    /// Where the robot is placed, in world coordinates.
+    pub xy: [f64; 2],
+    /// The cell the point lies in.
+    pub cell: CellIndex,
+    /// The cell's distance from the start, in cells along the maze.
+    pub distance: usize,
+}
+
 /// A parsed maze layout with its cell size.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Maze {
@@ -205,6 +216,40 @@ impl Maze {
         distance
     }
 
+    /// The evaluation goal's cell (`G`), if the layout has one.
+    pub fn goal_cell(&self) -> Option<CellIndex> {
+        self.cells_of(Cell::Goal).next()
+    }
+
+    /// Points at which to place the robot to look at the whole maze: an `n x n` grid inside
+    /// every free cell a path from the start reaches (`n = per_cell`), a tenth of a cell clear
+    /// of the walls, cells bottom row first, each point with its cell and the cell's distance
+    /// from the start along the maze (the grid of `csr plot subgoals` and of the learner's
+    /// `diagnostics/grid_phi_to_xy_r2`).
+    pub fn free_cell_grid(&self, per_cell: usize) -> Vec<GridPoint> {
+        let spread = 0.8 * self.scale;
+        let offsets: Vec<f64> = (0..per_cell)
+            .map(|k| ((k as f64 + 0.5) / per_cell as f64 - 0.5) * spread)
+            .collect();
+        let mut points = Vec::new();
+        for (i, row) in self.distances_from(self.start, &[]).iter().enumerate() {
+            for (j, distance) in row.iter().enumerate() {
+                let Some(distance) = *distance else { continue };
+                let [cx, cy] = self.center((i, j));
+                for dy in &offsets {
+                    for dx in &offsets {
+                        points.push(GridPoint {
+                            xy: [cx + dx, cy + dy],
+                            cell: (i, j),
+                            distance,
+                        });
+                    }
+                }
+            }
+        }
+        points
+    }
+
     /// Appends the floor and one box geom per wall cell to an MJCF `<worldbody>`.
     pub(crate) fn write_world_geoms(&self, out: &mut String) {
         let (lo, hi) = self.inner_box();
@@ -267,6 +312,29 @@ mod tests {
         let closed = m.distances_from(m.start(), &[(1, 2)]);
         assert_eq!(closed[goal.0][goal.1], None);
         assert_eq!(closed[1][1], Some(0));
+    }
+
+    #[test]
+    fn the_free_cell_grid_covers_every_free_cell_clear_of_the_walls() {
+        let m = Maze::parse(U_MAZE, 4.0).unwrap();
+        assert_eq!(m.goal_cell(), Some((3, 1)));
+        let grid = m.free_cell_grid(2);
+        // Seven free cells of the U, four points each.
+        assert_eq!(grid.len(), 28);
+        // The start cell first (bottom row), its points 0.8 * 4 / 4 = 0.8 off its centre.
+        let start: Vec<[f64; 2]> = grid[..4].iter().map(|p| p.xy).collect();
+        assert_eq!(start, [[-0.8, -0.8], [0.8, -0.8], [-0.8, 0.8], [0.8, 0.8]]);
+        assert!(
+            grid[..4]
+                .iter()
+                .all(|p| p.distance == 0 && p.cell == (1, 1))
+        );
+        // Along the U: 0, 1, 2 on the bottom row, 3 up the right arm, 4, 5, 6 back along the top.
+        let goal = grid.iter().find(|p| p.cell == (3, 1)).unwrap();
+        assert_eq!(goal.distance, 6);
+        assert_eq!(grid.iter().map(|p| p.distance).max(), Some(6));
+        assert!(grid.iter().all(|p| !m.is_wall_at(p.xy)));
+        assert!(grid.iter().all(|p| m.cell_at(p.xy) == Some(p.cell)));
     }
 
     #[test]

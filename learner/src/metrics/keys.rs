@@ -48,6 +48,21 @@ pub const REJECTED_MESSAGES: &str = "transport/rejected_messages";
 /// `transport/dropped_steps`.
 pub const DROPPED_STEPS: &str = "transport/dropped_steps";
 
+/// Whether a metric depends on the wall clock or on when messages happen to arrive:
+/// throughput, timings, checkpoint sizes (checkpoints are also taken by minutes) and the
+/// actors' own reports. A lockstep run (`csr train --lockstep`) repeats every other metric bit
+/// for bit.
+pub fn is_wall_clock(key: &str) -> bool {
+    const KEYS: [&str; 5] = [
+        SPS,
+        UPDATES_PER_SECOND,
+        CHECKPOINT_MEGABYTES,
+        CHECKPOINT_SECONDS,
+        CHECKPOINT_SERIALISE_SECONDS,
+    ];
+    KEYS.contains(&key) || key.starts_with("actor/")
+}
+
 /// `losses/<term>`, e.g. `loss("low_qf1_loss")`.
 pub fn loss(term: &str) -> String {
     format!("losses/{term}")
@@ -56,6 +71,12 @@ pub fn loss(term: &str) -> String {
 /// `diagnostics/<term>`, e.g. `diagnostic("subgoal_reach_rate")` ([`crate::diagnostics`]).
 pub fn diagnostic(term: &str) -> String {
     format!("diagnostics/{term}")
+}
+
+/// `diagnostics/train_success_goal_<cells>_cells`: training success of the episodes whose goal
+/// lies `cells` cells from the start along the maze ([`crate::diagnostics::MazeProbe`]).
+pub fn train_success_by_goal_distance(cells: usize) -> String {
+    diagnostic(&format!("train_success_goal_{cells}_cells"))
 }
 
 /// `actor/<id>/steps_per_second`.
@@ -76,5 +97,24 @@ mod tests {
     fn builders_follow_the_naming_scheme() {
         assert_eq!(loss("rnd_loss"), "losses/rnd_loss");
         assert_eq!(actor_steps_per_second(3), "actor/3/steps_per_second");
+        assert_eq!(
+            train_success_by_goal_distance(6),
+            "diagnostics/train_success_goal_6_cells"
+        );
+    }
+
+    #[test]
+    fn wall_clock_metrics_are_the_timings_and_the_actors_reports() {
+        for key in [SPS, CHECKPOINT_SECONDS, &actor_steps_per_second("a0")] {
+            assert!(is_wall_clock(key), "{key}");
+        }
+        for key in [
+            SUCCESS_RATE,
+            EVAL_SUCCESS_RATE,
+            &loss("repr_loss"),
+            POLICY_VERSION,
+        ] {
+            assert!(!is_wall_clock(key), "{key}");
+        }
     }
 }

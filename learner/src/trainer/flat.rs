@@ -30,12 +30,7 @@ impl FlatLearner {
     /// Fresh networks on `backend` and an empty replay for a run of `config` on `shapes`.
     pub(super) fn new(config: &Config, shapes: &Shapes, backend: Backend) -> Self {
         let seed = config.learner.seed;
-        let spec = ReplaySpec {
-            obs_dim: shapes.obs_dim + shapes.goal_dim,
-            action_dim: shapes.action_dim,
-            extra_dim: 0,
-            capacity: config.sac.buffer_size,
-        };
+        let spec = replay_spec(config, shapes);
         let sac_spec = SacSpec {
             obs_dim: spec.obs_dim,
             hidden: config.sac.hidden,
@@ -150,4 +145,13 @@ struct FlatState {
     counters: Counters,
     /// The batch sampling.
     rng: RngState,
+}
+/// The flat agent's one replay for a run of `config` on `shapes`.
+pub(super) fn replay_spec(config: &Config, shapes: &Shapes) -> ReplaySpec {
+    ReplaySpec {
+        obs_dim: shapes.obs_dim + shapes.goal_dim,
+        action_dim: shapes.action_dim,
+        extra_dim: 0,
+        capacity: config.sac.buffer_size,
+    }
 }

@@ -30,6 +30,8 @@ pub(super) struct LowLevelLearner {
     pub(super) subgoals: SubgoalEncoder,
     /// Draws the batches (the TD3's own RNG draws its target-policy noise).
     pub(super) rng: TrainingRng,
+    /// `hierarchy.low_level_sees_xy`.
+    pub(super) sees_xy: bool,
 }
 
 impl LowLevelLearner {
@@ -50,7 +52,9 @@ impl LowLevelLearner {
             replay,
             subgoals,
             rng,
+            sees_xy,
         } = self;
+        let sees_xy = *sees_xy;
         let mut means = [Mean::default(), Mean::default(), Mean::default()];
         let mut update = |batch: &LowLevelBatch| -> Result<(), AgentError> {
             let losses = td3.update(&batch.td3())?;
@@ -64,7 +68,7 @@ impl LowLevelLearner {
                 let (ready, take) = mpsc::sync_channel::<LowLevelBatch>(PREFETCH_BATCHES);
                 let (give_back, reuse) = mpsc::channel::<LowLevelBatch>();
                 for _ in 0..=PREFETCH_BATCHES {
-                    let _ = give_back.send(LowLevelBatch::new(replay.spec()));
+                    let _ = give_back.send(LowLevelBatch::new(replay.spec(), sees_xy));
                 }
                 let sampler = scope.spawn(move || -> Result<(), AgentError> {
                     flush_denormals(true);
@@ -97,7 +101,7 @@ impl LowLevelLearner {
                 sampled.and(trained)
             })?;
         } else {
-            let mut batch = LowLevelBatch::new(replay.spec());
+            let mut batch = LowLevelBatch::new(replay.spec(), sees_xy);
             for _ in 0..updates {
                 batch.sample(replay, subgoals, batch_size, rng)?;
                 update(&batch)?;

@@ -23,7 +23,7 @@ use csr_agent::td3::{Batch as Td3Batch, PolicyNet, Td3};
 use csr_config::Config;
 
 use super::{DIAGNOSTIC_STATES, Mean};
-use crate::diagnostics::{SubgoalStats, affine_r2};
+use crate::diagnostics::{MazeProbe, SubgoalStats, affine_r2};
 use crate::intrinsic;
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer};
@@ -54,6 +54,8 @@ pub(super) struct SubgoalRound {
     pub(super) high_updates: u64,
     pub(super) losses: Vec<(&'static str, f32)>,
     pub(super) diagnostics: Vec<(&'static str, f32)>,
+    /// Training success by the goal's distance from the start ([`MazeProbe::drain_into`]).
+    pub(super) success_by_goal_distance: Vec<(usize, f32)>,
     pub(super) representation_updated: bool,
     pub(super) rnd_updated: bool,
 }
@@ -86,8 +88,9 @@ pub(super) struct SubgoalLearner {
     pub(super) hindsight: Option<Hindsight>,
     /// How the subgoals of the episodes since the last representation round fared.
     pub(super) subgoal_stats: SubgoalStats,
-    /// Whether observations start with the robot's xy (maze tasks), for the phi_c-xy R^2.
-    pub(super) observes_xy: bool,
+    /// The maze's own diagnostics (maze tasks, whose observations start with the robot's xy):
+    /// `phi_c` over a grid of every free cell, where the training episodes went.
+    pub(super) maze_probe: Option<MazeProbe>,
     pub(super) rng: TrainingRng,
 }
 
@@ -258,8 +261,8 @@ impl SubgoalLearner {
                 store.embed_visited(&encoder)
             });
         round.representation_updated = true;
-        self.subgoal_stats.drain_into(&mut round.diagnostics);
-        if self.observes_xy {
+        self.drain_episode_stats(round);
+        if let Some(probe) = &self.maze_probe {
             let states = self
                 .store
                 .sample_transitions(DIAGNOSTIC_STATES, &mut self.rng)
@@ -267,15 +270,25 @@ impl SubgoalLearner {
             let z = self.representation.encode_causal(&states)?;
             let xy = csr_agent::subgoal_space::xy_rows(&states, self.obs_dim)?;
             let dim = config.representation.causal_dim;
+            let grid_z = self.representation.encode_causal(probe.grid_states())?;
             for (term, r2) in [
                 ("phi_to_xy_r2", affine_r2(&z, dim, &xy, 2)),
                 ("xy_to_phi_r2", affine_r2(&xy, 2, &z, dim)),
+                ("grid_phi_to_xy_r2", probe.grid_r2(&grid_z, dim)),
             ] {
                 r2.into_iter()
                     .for_each(|r2| round.diagnostics.push((term, r2 as f32)));
             }
         }
         Ok(())
+    }
+
+    /// The statistics of the episodes since the last drain, into the round's diagnostics.
+    fn drain_episode_stats(&mut self, round: &mut SubgoalRound) {
+        self.subgoal_stats.drain_into(&mut round.diagnostics);
+        if let Some(probe) = &mut self.maze_probe {
+            probe.drain_into(&mut round.diagnostics, &mut round.success_by_goal_distance);
+        }
     }
 
     /// HRAC's adjacency round: `adjacency.updates_per_round` steps on its loss over pairs of
@@ -294,7 +307,7 @@ impl SubgoalLearner {
             ("adjacency_cells", graph.cells() as f32),
             ("adjacency_edges", graph.edges() as f32),
         ]);
-        self.subgoal_stats.drain_into(&mut round.diagnostics);
+        self.drain_episode_stats(round);
         Ok(())
     }
 

@@ -23,10 +23,10 @@ use serde::{Deserialize, Serialize};
 
 use super::low_level::LowLevelLearner;
 use super::subgoal_learner::{SubgoalLearner, SubgoalWork};
-use super::{Counters, HighLevelSchedule, RestoreError, RoundReport, state_files};
+use super::{Counters, HighLevelSchedule, Progress, RestoreError, RoundReport, state_files};
 use crate::LearnerError;
 use crate::assembly::Episode;
-use crate::diagnostics::{SubgoalStats, distance_left};
+use crate::diagnostics::{GRID_POINTS_PER_CELL, MazeProbe, SubgoalStats, distance_left};
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
@@ -56,28 +56,9 @@ impl TwoLevel {
             shapes.subgoal_dim,
         );
         let range = config.hierarchy.subgoal_range;
-        let low_spec = ReplaySpec {
-            obs_dim: obs,
-            action_dim: act,
-            extra_dim: sub,
-            capacity: config.td3.low_buffer_size,
-        };
         let low_bounds = ActionBounds::symmetric(act, 1.0);
-        let exploration = &config.exploration;
-        let recompute_intrinsic =
-            exploration.rnd && exploration.intrinsic_reward == IntrinsicReward::Recomputed;
-        let segment =
-            (config.hierarchy.off_policy_correction || recompute_intrinsic).then_some(Segment {
-                interval: config.hierarchy.subgoal_interval,
-                obs_dim: obs,
-                action_dim: act,
-            });
-        let high_spec = ReplaySpec {
-            obs_dim: obs + goal,
-            action_dim: sub,
-            extra_dim: segment.map_or(0, |s| s.width()),
-            capacity: config.td3.high_buffer_size,
-        };
+        let (recompute_intrinsic, segment) = high_level_segment(config, shapes);
+        let (low_spec, high_spec) = replay_specs(config, shapes);
         let hindsight = match config.hierarchy.hindsight_goals {
             0 => None,
             copies => {
@@ -93,10 +74,21 @@ impl TwoLevel {
         let correction = match segment.filter(|_| config.hierarchy.off_policy_correction) {
             Some(segment) => {
                 let candidates = config.hierarchy.correction_candidates;
-                let correction = OffPolicyCorrection::new(segment, candidates, range, low_bounds);
+                let sees_xy = config.hierarchy.low_level_sees_xy;
+                let correction =
+                    OffPolicyCorrection::new(segment, candidates, range, low_bounds, sees_xy);
                 Some((correction, low_policy_copy(&low_td3)?))
             }
             None => None,
+        };
+        let maze_probe = match config.task.name.parse::<TaskName>() {
+            Ok(task) if task.maze().is_some() => {
+                let mut task = csr_tasks::from_config(&config.task)?;
+                // A run's shapes are its task's; a test's made-up ones get no probe.
+                MazeProbe::new(&mut task, GRID_POINTS_PER_CELL)
+                    .filter(|probe| probe.obs_dim() == obs)
+            }
+            _ => None,
         };
         let representation = Representation::new(
             &config.representation,
@@ -144,10 +136,7 @@ impl TwoLevel {
             correction,
             hindsight,
             subgoal_stats: SubgoalStats::default(),
-            observes_xy: shapes
-                .task
-                .parse::<TaskName>()
-                .is_ok_and(|task| task.maze().is_some()),
+            maze_probe,
             rng: TrainingRng::seed_from_u64(seed + 4),
         };
         Ok(Self {
@@ -156,6 +145,7 @@ impl TwoLevel {
                 replay: ReplayBuffer::new(low_spec),
                 subgoals: subgoals.subgoal_encoder(),
                 rng: TrainingRng::seed_from_u64(seed + 5),
+                sees_xy: config.hierarchy.low_level_sees_xy,
             },
             subgoals,
             high_schedule: HighLevelSchedule::default(),
@@ -200,6 +190,9 @@ impl TwoLevel {
         upper
             .subgoal_stats
             .add_episode(episode, &z, dim, config.hierarchy.subgoal_range);
+        if let Some(probe) = &mut upper.maze_probe {
+            probe.add_episode(episode);
+        }
         upper.store.push(StoredEpisode {
             observations: episode.observations.clone(),
             actions: episode.actions.clone(),
@@ -209,18 +202,20 @@ impl TwoLevel {
 
     /// The update round after an episode ([`super::Trainer::train_round`]): `owed` low-level
     /// updates and the high level's share, the representation, RND and HRAC's adjacency when
-    /// `episodes` (received so far) says they are due.
+    /// `progress` (episodes and env steps received so far) says they are due.
     pub(super) fn train(
         &mut self,
         owed: u64,
-        episodes: u64,
+        progress: Progress,
         config: &Config,
     ) -> Result<RoundReport, AgentError> {
         let td3 = &config.td3;
+        let episodes = progress.episodes;
+        let r = &config.representation;
         let work = SubgoalWork {
             high_updates: self.high_schedule.owed(owed, td3),
             representation: config.method.learns_subgoal_space()
-                && episodes.is_multiple_of(config.representation.update_every_episodes),
+                && progress.due(r.update_every_episodes, r.update_every_steps),
             rnd: episodes.is_multiple_of(config.exploration.rnd_update_every_episodes),
             adjacency: self.subgoals.adjacency.is_some()
                 && episodes.is_multiple_of(config.adjacency.update_every_episodes),
@@ -272,6 +267,7 @@ impl TwoLevel {
             representation_updated: round.representation_updated,
             rnd_updated: round.rnd_updated,
             diagnostics: round.diagnostics,
+            success_by_goal_distance: round.success_by_goal_distance,
         })
     }
 
@@ -462,6 +458,40 @@ impl TwoLevel {
         }
         Ok(saved.counters)
     }
+}
+
+/// Whether the high level's r_int is recomputed at sample time, and the segment layout its
+/// replay then keeps (also for HIRO's correction).
+fn high_level_segment(config: &Config, shapes: &Shapes) -> (bool, Option<Segment>) {
+    let exploration = &config.exploration;
+    let recompute_intrinsic =
+        exploration.rnd && exploration.intrinsic_reward == IntrinsicReward::Recomputed;
+    let segment =
+        (config.hierarchy.off_policy_correction || recompute_intrinsic).then_some(Segment {
+            interval: config.hierarchy.subgoal_interval,
+            obs_dim: shapes.obs_dim,
+            action_dim: shapes.action_dim,
+        });
+    (recompute_intrinsic, segment)
+}
+
+/// The low- and high-level replays of a run of `config` on `shapes`.
+pub(super) fn replay_specs(config: &Config, shapes: &Shapes) -> (ReplaySpec, ReplaySpec) {
+    let low = ReplaySpec {
+        obs_dim: shapes.obs_dim,
+        action_dim: shapes.action_dim,
+        extra_dim: shapes.subgoal_dim,
+        capacity: config.td3.low_buffer_size,
+    };
+    let high = ReplaySpec {
+        obs_dim: shapes.obs_dim + shapes.goal_dim,
+        action_dim: shapes.subgoal_dim,
+        extra_dim: high_level_segment(config, shapes)
+            .1
+            .map_or(0, |s| s.width()),
+        capacity: config.td3.high_buffer_size,
+    };
+    (low, high)
 }
 
 /// What a two-level trainer keeps in [`state_files::LEARNER`]: the counters and the small
