@@ -380,26 +380,19 @@ mod tests {
     /// A training episode of PointMaze-U's shape (observations 7 wide, xy first) through
     /// `path` (xy per state) towards `goal`.
     fn maze_episode(path: &[[f32; 2]], goal: [f32; 2], success: bool) -> Episode {
-        let steps = path.len() - 1;
+        let shapes = csr_protocol::Shapes {
+            task: "pointmaze-u".into(),
+            obs_dim: 7,
+            action_dim: 2,
+            goal_dim: 2,
+            subgoal_dim: 2,
+        };
         let observation = |p: &[f32; 2]| [p[0], p[1], 0.0, 0.0, 0.0, 0.0, 0.0];
         Episode {
-            actor_id: "a".into(),
-            episode_id: 0,
-            chunk_index: 0,
-            last: true,
-            policy_version: 1,
-            seed: 0,
-            first_step: 0,
             goal: goal.to_vec(),
             observations: path.iter().flat_map(observation).collect(),
-            actions: vec![0.0; 2 * steps],
-            rewards: vec![0.0; steps],
-            intrinsic_rewards: vec![0.0; steps],
-            subgoals: vec![0.0; 2 * steps],
-            high_level: Vec::new(),
             success,
-            terminated: success,
-            truncated: !success,
+            ..csr_protocol::bench::sample_chunk(&shapes, path.len() - 1)
         }
     }
 
