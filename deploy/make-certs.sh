@@ -115,8 +115,8 @@ JSON
 # The access control of the process actors connect to (the learner, or the router): nothing
 # is allowed but what a rule allows. Each actor may put on its own episodes, stats and
 # evaluation-result keys, declare its own liveliness token, subscribe to the bundle, the
-# control and evaluation requests and its own credit, query the run info, and say hello (a
-# query) only on its own hello key;
+# control and evaluation requests and its own credit (never put on it: credit comes from the
+# learner alone), query the run info, and say hello (a query) only on its own hello key;
 # everything sent to it may go out. The operator may do anything, and so may the learner
 # where a router holds these rules (access_control learner).
 access_control() {
@@ -150,7 +150,7 @@ access_control() {
   echo "    policies: ["
   echo "      { rules: [\"to-peers\", \"operator\"], subjects: [\"operator\"] },"
   for id in "${ids[@]}" $group; do
-    echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-asks-run\", \"actor-watches-learner\", \"own-$id\", \"hello-$id\"], subjects: [\"$id\"] },"
+    echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-asks-run\", \"actor-watches-learner\", \"own-$id\", \"credit-$id\", \"hello-$id\"], subjects: [\"$id\"] },"
   done
   echo "    ],"
   echo "  },"
@@ -159,7 +159,9 @@ access_control() {
 own() {
   echo "      { id: \"own-$1\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"put\", \"declare_subscriber\", \"liveliness_token\"],"
-  echo "        key_exprs: [\"csr/$run/episodes/$2\", \"csr/$run/stats/$2\", \"csr/$run/eval/result/$2\", \"csr/$run/credit/$2\", \"csr/$run/alive/actor/$2\"] },"
+  echo "        key_exprs: [\"csr/$run/episodes/$2\", \"csr/$run/stats/$2\", \"csr/$run/eval/result/$2\", \"csr/$run/alive/actor/$2\"] },"
+  echo "      { id: \"credit-$1\", permission: \"allow\", flows: [\"ingress\"],"
+  echo "        messages: [\"declare_subscriber\"], key_exprs: [\"csr/$run/credit/$2\"] },"
   echo "      { id: \"hello-$1\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"query\"], key_exprs: [\"csr/$run/hello/$2\"] },"
 }

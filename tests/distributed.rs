@@ -809,6 +809,56 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
 }
 
 #[test]
+fn an_actor_that_runs_past_its_credit_is_refused_and_let_go() {
+    use csr_protocol::EpisodeChunk;
+    use csr_protocol::bench::sample_chunk;
+
+    let setup = LearnerSetup::new("overrun");
+    let config = csr_config::Config::load(&setup.config).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    let episode_steps = csr_tasks::spec_of(&config.task).unwrap().max_episode_steps;
+    // No updates: the credit is what was received plus the window of two episodes, granted
+    // once per turn of the learner's loop (at most 64 chunks).
+    let _learner = setup.spawn_learner(&["--set", "td3.low_updates_per_step=0"]);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let node = setup.client(&shapes).await;
+        let keys = node.keys().clone();
+        let _alive = node.declare_alive("tester").await.unwrap();
+        node.fetch_latest_bundle(&tester_hello(&shapes, 1), Duration::from_secs(60))
+            .await
+            .unwrap();
+        let mine = node
+            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
+            .await
+            .unwrap();
+        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        // Forty whole episodes at once, never looking at the credit.
+        for id in 0..40 {
+            let episode = EpisodeChunk {
+                actor_id: "tester".into(),
+                episode_id: id,
+                ..sample_chunk(&shapes, episode_steps)
+            };
+            mine.put(&episode).await.unwrap();
+        }
+    });
+    wait_for(
+        "the learner to let the actor go",
+        Duration::from_secs(120),
+        || log_text(&setup.log).contains("ran past its credit"),
+    );
+    let text = log_text(&setup.log);
+    assert!(text.contains("BeyondCredit"), "{text}");
+    let (rejected, low_size) = intake_counters(&setup.run_dir);
+    assert!(rejected >= 3.0, "rejected {rejected}");
+    assert!(
+        low_size < (40 * episode_steps) as f64,
+        "the low-level replay holds {low_size} steps: the whole flood"
+    );
+}
+
+#[test]
 fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_received() {
     use csr_protocol::bench::sample_chunk;
     use csr_protocol::{Credit, EpisodeChunk};

@@ -56,6 +56,9 @@ const TOKEN_GRACE: Duration = Duration::from_secs(2);
 /// How long an evaluation may wait for its results before it is recorded as it stands.
 const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
 
+/// Chunks beyond its credit an actor instance may send before the learner lets it go.
+const CREDIT_OVERRUNS: u32 = 3;
+
 /// How a learner runs.
 #[derive(Debug, Clone)]
 pub struct LearnerOptions {
@@ -96,6 +99,10 @@ pub struct LearnerSummary {
 struct KnownActor {
     instance: u64,
     received_steps: u64,
+    /// The largest credit granted to this instance (`Credit::allowed_env_steps`).
+    granted_steps: u64,
+    /// Chunks refused as beyond its credit; past [`CREDIT_OVERRUNS`] the actor is let go.
+    overruns: u32,
     last_lag: u64,
     /// The last chunk taken from this instance (duplicates and replays are refused).
     order: ChunkOrder,
@@ -106,6 +113,8 @@ impl KnownActor {
         Self {
             instance,
             received_steps: 0,
+            granted_steps: 0,
+            overruns: 0,
             last_lag: 0,
             order: ChunkOrder::default(),
         }
@@ -373,6 +382,9 @@ impl<'a> Learner<'a> {
             }
             self.credits_due = true;
         }
+        // At once, not at the end of the loop's turn: an actor sends as soon as its hello is
+        // answered, and what it sends is held to what it was granted.
+        self.grant_credits();
     }
 
     /// Liveliness: an actor whose token has been gone for [`TOKEN_GRACE`] is let go: it loses
@@ -474,6 +486,14 @@ impl<'a> Learner<'a> {
                 detail = %refusal.detail,
                 "refused an episode chunk"
             );
+            let overran = self.actors.get(&chunk.actor_id).map(|a| a.overruns);
+            if overran.is_some_and(|n| n >= CREDIT_OVERRUNS) {
+                tracing::warn!(
+                    actor = %chunk.actor_id,
+                    "actor ran past its credit {CREDIT_OVERRUNS} times; letting it go"
+                );
+                self.let_go(&chunk.actor_id);
+            }
             return Ok(());
         }
         let episode = match self.assembler.push(chunk) {
@@ -598,7 +618,20 @@ impl<'a> Learner<'a> {
                 detail: "this chunk or a later one was already taken".into(),
             });
         }
-        actor.received_steps += chunk.steps() as u64;
+        let after = actor.received_steps + chunk.steps() as u64;
+        let ceiling = actor.granted_steps + self.limits.max_episode_steps as u64;
+        if after > ceiling {
+            actor.overruns += 1;
+            return Err(Refusal {
+                reason: RejectReason::BeyondCredit,
+                detail: format!(
+                    "it would bring the actor to {after} env steps, past its credit of {} and \
+                     one episode",
+                    actor.granted_steps
+                ),
+            });
+        }
+        actor.received_steps = after;
         actor.last_lag = self.trainer.version().saturating_sub(chunk.policy_version);
         Ok(())
     }
@@ -635,11 +668,13 @@ impl<'a> Learner<'a> {
                 (share.min(self.credit_window), 0)
             }
         };
-        for (id, actor) in &self.actors {
+        for (id, actor) in &mut self.actors {
+            let allowed = actor.received_steps.saturating_add(share);
+            actor.granted_steps = actor.granted_steps.max(allowed);
             self.channels.credits.set(Credit {
                 actor_id: id.clone(),
                 instance: actor.instance,
-                allowed_env_steps: actor.received_steps.saturating_add(share),
+                allowed_env_steps: allowed,
                 policy_version,
             });
         }

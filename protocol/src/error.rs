@@ -209,11 +209,14 @@ pub enum RejectReason {
     /// A chunk with a value no task can produce (beyond the observation bound, a reward
     /// outside the task's range, a subgoal beyond the bound).
     Implausible,
+    /// A chunk past what its actor instance was granted: its credit and the one episode it
+    /// may finish after it (an actor checks its credit before each episode).
+    BeyondCredit,
 }
 
 impl RejectReason {
     /// All reasons, in counter order.
-    pub const ALL: [RejectReason; 12] = [
+    pub const ALL: [RejectReason; 13] = [
         RejectReason::BadMagic,
         RejectReason::WrongVersion,
         RejectReason::WrongKind,
@@ -226,6 +229,7 @@ impl RejectReason {
         RejectReason::Unannounced,
         RejectReason::Duplicate,
         RejectReason::Implausible,
+        RejectReason::BeyondCredit,
     ];
 }
 
