@@ -6,7 +6,7 @@
 # Each actor's id is `actor-<container host name>-1`, unique per container. The actors share
 # the group certificate `compose-actor` (replicas of one service are one principal; see
 # deploy/make-certs.sh). Checkpoints and metrics land in the `runs` volume. To add actors on
-# other hosts, make them certificates of the same CA (README, "Zenoh configuration, TLS and
+# other hosts, make them certificates of the same CA (docs/deployment.md, "Zenoh configuration, TLS and
 # access control") and connect them to tls/<this host>:7447 (the port is published).
 # Environment: CSR_IMAGE (default csr:latest), CSR_CONFIG (default configs/antmaze-u.toml),
 # CSR_CERTS (default ./certs, next to this file), CSR_PORT (the published port, default 7447).

@@ -222,7 +222,7 @@ fn both_compose_files_are_valid_compose_files() {
 }
 
 /// The direct deployment's cases, with a router between the actors and the learner. Out of
-/// CI until it had passed six runs in a row after the fixes of `README.md` ("The router
+/// CI until it had passed six runs in a row after the fixes of `docs/deployment.md` ("The router
 /// topology in compose"), three of them beside a training sweep or a build.
 #[test]
 fn compose_through_a_router_trains_over_tls_refuses_actors_without_their_rights_and_survives_a_crash_a_cut_and_a_learner_restart()
@@ -458,8 +458,8 @@ fn deployment(topology: &Topology) {
         "docker network connect",
     );
     // 180 s: a same-session rejoin that hears no credit is followed, a credit silence (30 s)
-    // later, by one on a new session (README, "A third way"); CI once saw two same-session
-    // rejoins in a row before it.
+    // later, by one on a new session (docs/deployment.md, "A third way"); CI once saw two
+    // same-session rejoins in a row before it.
     wait_for(
         "the cut actor publishing again",
         Duration::from_secs(180),

@@ -1,7 +1,7 @@
 //! The learning test of issue 4: `csr train` on PointMaze-U with two actors (seed 0, 300,000
 //! env steps) reaches an evaluation success rate of at least 0.8. It trains for about 45 minutes
-//! on a 2-core machine (its README figure: 1.0 at 130,000 steps, 0.8-1.0 from 150,000 on), so
-//! it is ignored by default; run it with
+//! on a 2-core machine (`results/pointmaze-u/`: 1.0 at 130,000 steps, 0.8-1.0 from 150,000
+//! on), so it is ignored by default; run it with
 //!
 //! ```sh
 //! cargo test --release --test learning -- --ignored --nocapture

@@ -24,7 +24,7 @@
 //!
 //! The GP of a step runs over all four states of each slowness triplet (`s_t`, `s_{t+1}`,
 //! `s_t` again, `s_{t+H}`), as HLPS's code stacks them. Where that code departs from its own
-//! algebra, this follows the algebra (README, *Baselines*): it solves with the Cholesky factor
+//! algebra, this follows the algebra (docs/baselines.md): it solves with the Cholesky factor
 //! of `K + sigma^2 I` (the code passes the matrix itself where the factor is expected), and it
 //! pairs each state with its own `phi` (the code reorders `Y` by a transpose that does not
 //! match the stacking of the states).

@@ -193,7 +193,7 @@ fn every_ablation_config_loads_and_trains_antmaze_u() {
         assert_eq!(config.task.name, "antmaze-u", "{}", path.display());
         seen += 1;
     }
-    assert!(seen >= 4, "the ablations of the README's table");
+    assert!(seen >= 4, "the ablations of docs/method.md's table");
 }
 
 #[test]

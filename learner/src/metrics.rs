@@ -18,7 +18,7 @@
 //!
 //! The [`keys`] module has them as constants.
 //!
-//! The README's *Metrics* section has the table of every key: its meaning, unit and equation.
+//! docs/metrics.md has the table of every key: its meaning, unit and equation.
 
 pub mod keys;
 
