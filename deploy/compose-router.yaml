@@ -5,11 +5,11 @@
 # no port. This is the multi-host topology: the router's port is published, and actors on other
 # hosts connect to it as these do. First build the image and the certificates:
 #   deploy/build-image.sh
-#   CSR_ROUTER_HOSTS=router,localhost CSR_CERT_DIR=/run/secrets deploy/make-certs.sh deploy/certs --group compose-actor
-# then `docker-compose -f deploy/compose-router.yaml up --scale actor=4` (default: one actor).
-# Each actor's id is `actor-<container host name>-1`, unique per container. The actors share
-# the group certificate `compose-actor` (replicas of one service are one principal; see
-# deploy/make-certs.sh). Checkpoints and metrics land in the `runs` volume. To add actors on
+#   CSR_ROUTER_HOSTS=router,localhost CSR_CERT_DIR=/run/secrets deploy/make-certs.sh deploy/certs --replicas 4
+# then `docker-compose -f deploy/compose-router.yaml -f deploy/certs/compose-actors.yaml up`: the second
+# file, made by make-certs.sh, has one service per actor (actor-1 ... actor-4, ids compose-1 ...
+# compose-4), each with a certificate of its own, so access control holds each actor to its own
+# keys. Checkpoints and metrics land in the `runs` volume. To add actors on
 # other hosts, make them certificates of the same CA (docs/deployment.md, "Actors on other hosts") and
 # connect them to tls/<this host>:7447.
 # Environment: CSR_IMAGE (default csr:latest), CSR_CONFIG (default configs/antmaze-u.toml),
@@ -28,11 +28,6 @@ x-router-certs: &router-certs
   - source: router.pem
   - source: router.key
   - source: router.json5
-x-actor-certs: &actor-certs
-  - source: ca.pem
-  - source: actor-compose-actor.pem
-  - source: actor-compose-actor.key
-  - source: actor-compose-actor.json5
 services:
   router:
     image: ${CSR_IMAGE:-csr:latest}
@@ -62,21 +57,6 @@ services:
       timeout: 10s
       retries: 3
       start_period: 20s
-  actor:
-    image: ${CSR_IMAGE:-csr:latest}
-    command: ["actor", "--run-id", "compose",
-              "--zenoh-config", "/run/secrets/actor-compose-actor.json5"]
-    networks: [frontend]
-    secrets: *actor-certs
-    depends_on:
-      learner: {condition: service_healthy}
-    restart: unless-stopped
-    healthcheck:
-      test: ["CMD", "/usr/local/bin/csr", "probe", "--run-id", "compose", "--timeout", "5",
-             "--zenoh-config", "/run/secrets/actor-compose-actor.json5"]
-      interval: 15s
-      timeout: 10s
-      retries: 3
 networks:
   backend: {}
   frontend: {}
@@ -91,8 +71,5 @@ secrets:
   operator.pem: {file: "${CSR_CERTS:-./certs}/operator.pem"}
   operator.key: {file: "${CSR_CERTS:-./certs}/operator.key"}
   operator.json5: {file: "${CSR_CERTS:-./certs}/operator.json5"}
-  actor-compose-actor.pem: {file: "${CSR_CERTS:-./certs}/actor-compose-actor.pem"}
-  actor-compose-actor.key: {file: "${CSR_CERTS:-./certs}/actor-compose-actor.key"}
-  actor-compose-actor.json5: {file: "${CSR_CERTS:-./certs}/actor-compose-actor.json5"}
 volumes:
   runs: {}

@@ -13,11 +13,12 @@
 #   learner.json5      connects to tls/<first router host>:7447 as a client (no listening)
 #   actor-<id>.json5, operator.json5 connect to the router as clients
 #
-# Usage: deploy/make-certs.sh OUT_DIR [--group NAME] ACTOR_ID...
-#   --group NAME also makes one certificate (common name NAME, files actor-NAME.*) that any
-#   number of actors share, each under an id of its own: for the replicas of one compose
-#   service, whose ids are known only when they start. Access control then holds them to
-#   actor keys (no control, no run-wide keys) but not to one id each.
+# Usage: deploy/make-certs.sh OUT_DIR [--replicas N] ACTOR_ID...
+#   --replicas N also makes N actors for docker compose, ids compose-1 ... compose-N, each
+#   with a certificate of its own (so access control holds each to its own id), and
+#   OUT_DIR/compose-actors.yaml, a compose file with one service per replica (actor-1 ...
+#   actor-N) to add to deploy/compose.yaml or deploy/compose-router.yaml:
+#     docker-compose -f deploy/compose.yaml -f deploy/certs/compose-actors.yaml up
 # Environment:
 #   CSR_LEARNER_HOSTS  names and addresses the learner is reached at (subject alternative
 #                      names of its certificate), comma-separated; default learner,localhost,127.0.0.1
@@ -29,22 +30,33 @@
 #                      alternative names), comma-separated; unset: no router, actors connect
 #                      to the learner
 set -euo pipefail
-usage() { echo "usage: deploy/make-certs.sh OUT_DIR [--group NAME] ACTOR_ID..." >&2; exit 2; }
+usage() { echo "usage: deploy/make-certs.sh OUT_DIR [--replicas N] ACTOR_ID..." >&2; exit 2; }
 [[ $# -ge 2 ]] || usage
 out="$1"
 shift
-group=""
-if [[ "$1" == --group ]]; then
-  [[ $# -ge 2 ]] || usage
-  group="$2"
+replicas=0
+if [[ "$1" == --replicas ]]; then
+  if [[ $# -lt 2 || ! "$2" =~ ^[1-9][0-9]?$ ]]; then
+    echo "make-certs.sh: --replicas takes a number of actors from 1 to 99, not '${2:-}'" >&2
+    exit 2
+  fi
+  replicas="$2"
   shift 2
 fi
-[[ $# -ge 1 || -n "$group" ]] || usage
-for id in "$@" $group; do
+[[ $# -ge 1 || "$replicas" -gt 0 ]] || usage
+ids=("$@")
+for ((k = 1; k <= replicas; k++)); do ids+=("compose-$k"); done
+declare -A seen=()
+for id in "${ids[@]}"; do
   if [[ ! "$id" =~ ^[A-Za-z0-9._-]{1,64}$ ]]; then
     echo "make-certs.sh: actor id '$id' is not letters, digits, '.', '_' or '-' (at most 64)" >&2
     exit 2
   fi
+  if [[ -n "${seen[$id]:-}" ]]; then
+    echo "make-certs.sh: actor id '$id' is given twice (--replicas makes compose-1 ... compose-N)" >&2
+    exit 2
+  fi
+  seen[$id]=1
 done
 mkdir -p "$out"
 out="$(cd "$out" && pwd)"
@@ -90,7 +102,7 @@ sign() {
 sign learner learner "$(san "$hosts")"
 [[ -z "$router_hosts" ]] || sign router router "$(san "$router_hosts")"
 sign operator operator "DNS:operator"
-for id in "$@" $group; do sign "actor-$id" "$id" "DNS:$id"; done
+for id in "${ids[@]}"; do sign "actor-$id" "$id" "DNS:$id"; done
 rm -f "$out/ca.srl"
 chmod 600 "$out"/*.key
 
@@ -140,32 +152,30 @@ access_control() {
   echo "      { id: \"actor-watches-learner\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"declare_liveliness_subscriber\", \"liveliness_query\"],"
   echo "        key_exprs: [\"csr/$run/alive/learner\"] },"
-  for id in "${ids[@]}"; do own "$id" "$id"; done
-  [[ -z "$group" ]] || own "$group" "*"
+  for id in "${ids[@]}"; do own "$id"; done
   echo "    ],"
   echo "    subjects: ["
   echo "      { id: \"operator\", cert_common_names: [\"$trusted\"] },"
-  for id in "${ids[@]}" $group; do echo "      { id: \"$id\", cert_common_names: [\"$id\"] },"; done
+  for id in "${ids[@]}"; do echo "      { id: \"$id\", cert_common_names: [\"$id\"] },"; done
   echo "    ],"
   echo "    policies: ["
   echo "      { rules: [\"to-peers\", \"operator\"], subjects: [\"operator\"] },"
-  for id in "${ids[@]}" $group; do
+  for id in "${ids[@]}"; do
     echo "      { rules: [\"to-peers\", \"actor-reads\", \"actor-asks-run\", \"actor-watches-learner\", \"own-$id\", \"credit-$id\", \"hello-$id\"], subjects: [\"$id\"] },"
   done
   echo "    ],"
   echo "  },"
 }
-# own NAME ID: NAME's rule for the keys of actor ID (`*`: of any actor).
+# own ID: the rules for actor ID's own keys.
 own() {
   echo "      { id: \"own-$1\", permission: \"allow\", flows: [\"ingress\"],"
   echo "        messages: [\"put\", \"declare_subscriber\", \"liveliness_token\"],"
-  echo "        key_exprs: [\"csr/$run/episodes/$2\", \"csr/$run/stats/$2\", \"csr/$run/eval/result/$2\", \"csr/$run/alive/actor/$2\"] },"
+  echo "        key_exprs: [\"csr/$run/episodes/$1\", \"csr/$run/stats/$1\", \"csr/$run/eval/result/$1\", \"csr/$run/alive/actor/$1\"] },"
   echo "      { id: \"credit-$1\", permission: \"allow\", flows: [\"ingress\"],"
-  echo "        messages: [\"declare_subscriber\"], key_exprs: [\"csr/$run/credit/$2\"] },"
+  echo "        messages: [\"declare_subscriber\"], key_exprs: [\"csr/$run/credit/$1\"] },"
   echo "      { id: \"hello-$1\", permission: \"allow\", flows: [\"ingress\"],"
-  echo "        messages: [\"query\"], key_exprs: [\"csr/$run/hello/$2\"] },"
+  echo "        messages: [\"query\"], key_exprs: [\"csr/$run/hello/$1\"] },"
 }
-ids=("$@")
 # Where a router is, everything else connects to it as a client.
 mode=""
 upstream=learner
@@ -173,7 +183,7 @@ upstream=learner
 
 if [[ -z "$router_hosts" ]]; then
   {
-    echo "// Made by deploy/make-certs.sh for actors: $*${group:+ and the group $group}"
+    echo "// Made by deploy/make-certs.sh for actors: ${ids[*]}"
     echo "{"
     echo "  listen: { endpoints: [\"tls/0.0.0.0:7447\"] },"
     tls learner
@@ -183,7 +193,7 @@ if [[ -z "$router_hosts" ]]; then
 else
   {
     echo "// Made by deploy/make-certs.sh: the router (csr router) actors and the learner connect to,"
-    echo "// with the access control for actors: $*${group:+ and the group $group}"
+    echo "// with the access control for actors: ${ids[*]}"
     echo "{"
     echo "  listen: { endpoints: [\"tls/0.0.0.0:7447\"] },"
     tls router
@@ -200,7 +210,7 @@ else
   } > "$out/learner.json5"
 fi
 
-for id in "$@" $group operator; do
+for id in "${ids[@]}" operator; do
   name="actor-$id"
   [[ "$id" == operator ]] && name=operator
   {
@@ -212,4 +222,36 @@ for id in "$@" $group operator; do
     echo "}"
   } > "$out/$name.json5"
 done
-echo "made a CA, certificates and Zenoh configs for the learner,${router_hosts:+ the router,} the operator, $# actors${group:+ and the group $group} in $out"
+# compose-actors.yaml: one compose service per replica, each with its own certificate and id
+# (on the router's `frontend` network where a router is). Paths in it are read, as in the file
+# it is added to, relative to deploy/.
+if [[ "$replicas" -gt 0 ]]; then
+  {
+    echo "# Made by deploy/make-certs.sh: $replicas actors, each with a certificate of its own, for"
+    echo "#   docker-compose -f deploy/${router_hosts:+compose-router.yaml}${router_hosts:-compose.yaml} -f $out/compose-actors.yaml up"
+    echo "services:"
+    for ((k = 1; k <= replicas; k++)); do
+      config="/run/secrets/actor-compose-$k.json5"
+      echo "  actor-$k:"
+      echo "    image: \${CSR_IMAGE:-csr:latest}"
+      echo "    command: [\"actor\", \"--run-id\", \"compose\", \"--id\", \"compose-$k\", \"--zenoh-config\", \"$config\"]"
+      [[ -z "$router_hosts" ]] || echo "    networks: [frontend]"
+      echo "    secrets: [{source: ca.pem}, {source: actor-compose-$k.pem}, {source: actor-compose-$k.key}, {source: actor-compose-$k.json5}]"
+      echo "    depends_on:"
+      echo "      learner: {condition: service_healthy}"
+      echo "    restart: unless-stopped"
+      echo "    healthcheck:"
+      echo "      test: [\"CMD\", \"/usr/local/bin/csr\", \"probe\", \"--run-id\", \"compose\", \"--timeout\", \"5\", \"--zenoh-config\", \"$config\"]"
+      echo "      interval: 15s"
+      echo "      timeout: 10s"
+      echo "      retries: 3"
+    done
+    echo "secrets:"
+    for ((k = 1; k <= replicas; k++)); do
+      for file in pem key json5; do
+        echo "  actor-compose-$k.$file: {file: \"\${CSR_CERTS:-./certs}/actor-compose-$k.$file\"}"
+      done
+    done
+  } > "$out/compose-actors.yaml"
+fi
+echo "made a CA, certificates and Zenoh configs for the learner,${router_hosts:+ the router,} the operator and ${#ids[@]} actors (${ids[*]}) in $out"

@@ -100,7 +100,7 @@ fn main() -> ExitCode {
         .with(filter)
         .with(
             tracing_subscriber::fmt::layer()
-                .with_writer(std::io::stderr)
+                .with_writer(|| csr_learner::progress::LogStderr)
                 .with_ansi(std::io::stderr().is_terminal()),
         )
         .with(

@@ -50,6 +50,11 @@ pub struct CurvesArgs {
     /// Trailing moving average over this many logged values, the same for every curve.
     #[arg(long, default_value_t = 1)]
     smooth: usize,
+    /// Group the runs by this setting (`method`, or `section.key` as in the config, e.g.
+    /// `representation.updates_per_round`; repeatable) instead of by their whole config, and
+    /// name each curve by its value: `--group-by method` gives one curve per method.
+    #[arg(long, value_name = "SETTING")]
+    group_by: Vec<String>,
     /// A TrueType font for the axes and the legend.
     #[arg(
         long,
@@ -63,6 +68,25 @@ pub fn run(command: PlotCommand) -> Result<(), CliError> {
     match command {
         PlotCommand::Curves(args) => curves(&args),
         PlotCommand::Subgoals(args) => subgoals::subgoals(&args),
+    }
+}
+
+/// Refuses, before any work, a PNG output path that cannot be written: not named `*.png`
+/// (plotters picks the format by the extension) or in a folder that does not exist. `flag`
+/// names it in the message.
+pub(crate) fn check_png_output(flag: &str, out: &Path) -> Result<(), CliError> {
+    let usage = |why: String| Err(CliError::Usage(anyhow!("{flag} {}: {why}", out.display())));
+    let png = out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png {
+        return usage("the plot is a PNG file: name it *.png".into());
+    }
+    match out.parent() {
+        Some(folder) if !folder.as_os_str().is_empty() && !folder.is_dir() => {
+            usage(format!("the folder {} does not exist", folder.display()))
+        }
+        _ => Ok(()),
     }
 }
 
@@ -81,6 +105,7 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
     if args.smooth == 0 {
         return Err(usage(anyhow!("--smooth must be at least 1")));
     }
+    check_png_output("--out", &args.out)?;
     register_font(&args.font)?;
     let runs = discover_runs(&args.runs).map_err(usage)?;
     let mut groups: BTreeMap<String, Group> = BTreeMap::new();
@@ -94,11 +119,24 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
             )));
         }
         let config = run_config(run).map_err(usage)?;
-        let key = config
-            .as_ref()
-            .map_or_else(|| format!("run {}", run.display()), |c| c.to_toml_string());
+        let label = match (&config, args.group_by.is_empty()) {
+            (_, true) => None,
+            (Some(config), false) => Some(settings_label(config, &args.group_by).map_err(usage)?),
+            (None, false) => {
+                return Err(usage(anyhow!(
+                    "--group-by: {} has no config.toml to read the settings from",
+                    run.display()
+                )));
+            }
+        };
+        let key = match (&label, &config) {
+            (Some(label), _) => label.clone(),
+            (None, Some(config)) => config.to_toml_string(),
+            (None, None) => format!("run {}", run.display()),
+        };
         let group = groups.entry(key).or_insert_with(|| Group {
             config: config.clone(),
+            label,
             names: Vec::new(),
             series: Vec::new(),
         });
@@ -124,9 +162,12 @@ fn curves(args: &CurvesArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The runs of one config: each run's `(env_step, value)` series.
+/// The runs of one config (or of one value of `--group-by`): each run's `(env_step, value)`
+/// series.
 struct Group {
     config: Option<Config>,
+    /// Its name in the legend when the runs are grouped by `--group-by`.
+    label: Option<String>,
     /// The folder names of its runs.
     names: Vec<String>,
     series: Vec<Vec<(f64, f64)>>,
@@ -159,25 +200,14 @@ fn discover_runs(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(runs)
 }
 
-/// The `(env_step, value)` rows of `metric` in a long-format `metrics.csv`
-/// (`env_step,wall_seconds,key,value`).
+/// The `(env_step, value)` rows of `metric` in a `metrics.csv`.
 fn read_metric(csv: &Path, metric: &str) -> anyhow::Result<Vec<(f64, f64)>> {
-    let text = std::fs::read_to_string(csv).with_context(|| csv.display().to_string())?;
-    let mut rows = Vec::new();
-    for (n, line) in text.lines().enumerate().skip(1) {
-        let fields: Vec<&str> = line.split(',').collect();
-        let [step, _, key, value] = fields[..] else {
-            return Err(anyhow!("{}:{}: not 4 fields", csv.display(), n + 1));
-        };
-        if key == metric {
-            let parse = |s: &str| {
-                s.parse::<f64>()
-                    .with_context(|| format!("{}:{}: `{s}` is not a number", csv.display(), n + 1))
-            };
-            rows.push((parse(step)?, parse(value)?));
-        }
-    }
-    Ok(rows)
+    let rows = csr_learner::metrics::read_rows(csv)?;
+    Ok(rows
+        .into_iter()
+        .filter(|row| row.key == metric)
+        .map(|row| (row.env_step as f64, row.value))
+        .collect())
 }
 
 /// The resolved config of a run, with `learner.seed` cleared so that seeds of one config
@@ -196,9 +226,34 @@ fn run_config(run: &Path) -> anyhow::Result<Option<Config>> {
 /// The longest legend line made of settings; past it a group is named by its run folders.
 const LEGEND_CHARS: usize = 70;
 
-/// One legend line per group: the `section.key = value` settings in which its config differs
-/// from the others (the task name when all agree; its run folders' names when the settings
-/// would not fit a line), and the number of runs.
+/// A `--group-by` group's name: the value of the one setting (a string without its quotes),
+/// or `key = value` of each of several; a setting the config does not have is an error.
+fn settings_label(config: &Config, keys: &[String]) -> anyhow::Result<String> {
+    let flat = flatten(config);
+    let values = keys
+        .iter()
+        .map(|key| {
+            let value = flat.get(key).ok_or_else(|| {
+                anyhow!(
+                    "--group-by {key}: no such setting (`method`, or `section.key` as in a config)"
+                )
+            })?;
+            Ok((key, value.trim_matches('"')))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(match &values[..] {
+        [(_, value)] => value.to_string(),
+        _ => values
+            .iter()
+            .map(|(key, value)| format!("{key} = {value}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+    })
+}
+
+/// One legend line per group: its `--group-by` name, or else the `section.key = value`
+/// settings in which its config differs from the others (the task name when all agree; its run
+/// folders' names when the settings would not fit a line), and the number of runs.
 fn legend_labels(groups: &[Group]) -> Vec<String> {
     let flat: Vec<BTreeMap<String, String>> = groups
         .iter()
@@ -208,6 +263,9 @@ fn legend_labels(groups: &[Group]) -> Vec<String> {
         .iter()
         .zip(&flat)
         .map(|(group, settings)| {
+            if let Some(label) = &group.label {
+                return format!("{label} ({})", run_count(&group.series));
+            }
             let differing: Vec<String> = settings
                 .iter()
                 .filter(|(key, value)| flat.iter().any(|other| other.get(*key) != Some(*value)))
@@ -506,6 +564,7 @@ mod tests {
             edit(&mut config);
             Group {
                 config: Some(config),
+                label: None,
                 names: vec![name.to_string()],
                 series: vec![vec![(1.0, 0.0)]],
             }
@@ -544,6 +603,34 @@ mod tests {
                 "method = \"lesson\" and 4 more settings (n = 1)"
             ]
         );
+    }
+
+    #[test]
+    fn a_group_by_label_is_the_value_of_one_setting_or_the_settings_of_several() {
+        let mut config = Config::from_toml_str("version = 1", "test").unwrap();
+        config.method = csr_config::Method::Lesson;
+        let label = |keys: &[&str]| {
+            let keys: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+            settings_label(&config, &keys)
+        };
+        assert_eq!(label(&["method"]).unwrap(), "lesson");
+        assert_eq!(
+            label(&["method", "exploration.rnd"]).unwrap(),
+            "method = lesson, exploration.rnd = true"
+        );
+        let err = label(&["td3.nothing"]).unwrap_err().to_string();
+        assert!(
+            err.starts_with("--group-by td3.nothing: no such setting"),
+            "{err}"
+        );
+        // The label names the curve in the legend, with its run count.
+        let group = Group {
+            config: Some(config.clone()),
+            label: Some("lesson".into()),
+            names: vec!["s0".into()],
+            series: vec![vec![(1.0, 0.0)], vec![(1.0, 1.0)]],
+        };
+        assert_eq!(legend_labels(&[group]), ["lesson (n = 2)"]);
     }
 
     #[test]

@@ -15,6 +15,8 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use serde::Serialize;
 
+use csr_learner::metrics::keys;
+
 use crate::CliError;
 use crate::config_arg::{ConfigArg, load_config};
 use crate::device_arg::DeviceArg;
@@ -233,26 +235,16 @@ fn start_seed(
 /// `N env steps, eval R` from the end of a run's `metrics.csv`.
 fn progress_line(run_dir: &Path) -> String {
     let tail = read_tail(&run_dir.join("metrics.csv")).unwrap_or_default();
-    let mut steps = 0u64;
-    let mut eval: Option<String> = None;
-    for line in tail.lines() {
-        let mut fields = line.split(',');
-        let (Some(step), Some(_wall), Some(key), Some(value)) =
-            (fields.next(), fields.next(), fields.next(), fields.next())
-        else {
-            continue;
-        };
-        if let Ok(step) = step.parse::<u64>() {
-            steps = steps.max(step);
-        }
-        if key == "eval/success_rate" {
-            eval = Some(value.to_owned());
-        }
-    }
+    let rows = csr_learner::metrics::parse_rows(&tail).unwrap_or_default();
+    let steps = rows.iter().map(|row| row.env_step).max().unwrap_or(0);
+    let eval = rows
+        .iter()
+        .rev()
+        .find(|row| row.key == keys::EVAL_SUCCESS_RATE);
     format!(
         "{} env steps, last eval success {}",
         indicatif::HumanCount(steps),
-        eval.as_deref().unwrap_or("-")
+        eval.map_or_else(|| "-".to_string(), |row| row.value.to_string())
     )
 }
 

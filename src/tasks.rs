@@ -37,6 +37,7 @@ pub fn run(args: TasksArgs) -> Result<(), CliError> {
     }
     if let Some([task, out]) = args.render.as_deref() {
         let name: TaskName = task.parse().map_err(|e| CliError::Usage(anyhow!("{e}")))?;
+        crate::plot::check_png_output("--render", Path::new(out))?;
         let maze = name
             .maze()
             .ok_or_else(|| CliError::Usage(anyhow!("{name} has no maze layout to render")))?;

@@ -2,12 +2,13 @@
 //! the learner) and `deploy/compose-router.yaml` (a learner and a router on one network, the
 //! actors on another, reaching the learner only through the router). In each: the image;
 //! mutual TLS with access control (the learner's, or the router's); actor containers without a
-//! certificate refused, and one with another actor's certificate never joining; a scaled actor
-//! service, a killed actor restarted by compose, an actor cut off the network for 20 s
+//! certificate refused, and one with a replica's certificate under another id never joining;
+//! two actor services of `make-certs.sh --replicas`, each with its own certificate; a killed actor restarted by compose, an actor cut off the network for 20 s
 //! publishing again after it, a restarted learner container going on from its checkpoint in the
 //! volume, `stop` leaving a checkpoint that `csr eval` reads from the volume. The two run one
 //! after the other (two deployments at once would share this machine's two cores). Skipped,
-//! saying so, where no Docker engine or compose answers.
+//! saying so, where no Docker engine or compose answers, except where `CI` is set: there they
+//! fail.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -65,6 +66,8 @@ static ONE_DEPLOYMENT: Mutex<()> = Mutex::new(());
 struct Project {
     name: String,
     file: &'static str,
+    /// `compose-actors.yaml` of `make-certs.sh --replicas`: the actor services.
+    actors: PathBuf,
     actor_network: &'static str,
     env: Vec<(&'static str, String)>,
 }
@@ -76,6 +79,8 @@ impl Project {
         command
             .arg("-f")
             .arg(repo().join("deploy").join(self.file))
+            .arg("-f")
+            .arg(&self.actors)
             .args(["-p", &self.name])
             .args(args)
             .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())));
@@ -200,24 +205,60 @@ fn both_compose_files_are_valid_compose_files() {
         return;
     }
     for topology in [&DIRECT, &THROUGH_A_ROUTER] {
+        let dir = scratch(&format!("compose-config-{}", topology.entry));
+        let certs = make_certs(&dir, topology);
         let file = repo().join("deploy").join(topology.file);
-        let out = run_ok(
-            Command::new("docker-compose")
-                .arg("-f")
-                .arg(&file)
-                .args(["config", "--services"]),
-            "docker-compose config",
-        );
-        let mut services: Vec<String> = String::from_utf8_lossy(&out.stdout)
-            .lines()
-            .map(str::to_owned)
-            .collect();
-        services.sort();
-        let expected: &[&str] = match topology.entry {
-            "router" => &["actor", "learner", "router"],
-            _ => &["actor", "learner"],
+        let services = |extra: &[&Path]| {
+            let mut command = Command::new("docker-compose");
+            command.arg("-f").arg(&file);
+            for extra in extra {
+                command.arg("-f").arg(extra);
+            }
+            let out = run_ok(
+                command
+                    .args(["config", "--services"])
+                    .env("CSR_CERTS", &certs),
+                "docker-compose config",
+            );
+            let mut services: Vec<String> = String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .map(str::to_owned)
+                .collect();
+            services.sort();
+            services
         };
-        assert_eq!(services, expected, "{}", file.display());
+        let base: &[&str] = match topology.entry {
+            "router" => &["learner", "router"],
+            _ => &["learner"],
+        };
+        assert_eq!(services(&[]), base, "{}", file.display());
+        let mut with_actors = vec!["actor-1", "actor-2"];
+        with_actors.extend(base);
+        with_actors.sort();
+        assert_eq!(
+            services(&[&certs.join("compose-actors.yaml")]),
+            with_actors,
+            "{} with the replicas",
+            file.display()
+        );
+        // Each replica on the actors' network, with its own certificate and id.
+        let actors = std::fs::read_to_string(certs.join("compose-actors.yaml")).unwrap();
+        for n in [1, 2] {
+            assert!(
+                actors.contains(&format!("\"--id\", \"compose-{n}\"")),
+                "{actors}"
+            );
+            assert!(
+                actors.contains(&format!("actor-compose-{n}.key")),
+                "{actors}"
+            );
+        }
+        assert_eq!(
+            actors.contains("networks: [frontend]"),
+            topology.entry == "router",
+            "{actors}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -245,19 +286,10 @@ fn deployment(topology: &Topology) {
             .env("CSR_IMAGE", &image),
         "build-image.sh",
     );
-    // The compose actors' group certificate, and a1's own for an actor container that is not
-    // a1.
-    let certs = dir.join("certs");
-    run_ok(
-        Command::new(repo().join("deploy/make-certs.sh"))
-            .arg(&certs)
-            .args(["--group", "compose-actor", "a1"])
-            .env(topology.hosts_variable, format!("{entry},localhost"))
-            .env("CSR_CERT_DIR", "/run/secrets"),
-        "make-certs.sh",
-    );
+    // Two compose actors, compose-1 and compose-2, each with a certificate of its own.
+    let certs = make_certs(&dir, topology);
     // Files on the host, for a container without a client certificate and for this test's
-    // own session with a1's certificate through the published port.
+    // own session with compose-1's certificate through the published port.
     std::fs::write(
         certs.join("no-cert.json5"),
         format!(
@@ -266,11 +298,11 @@ fn deployment(topology: &Topology) {
         ),
     )
     .unwrap();
-    let a1_on_host = certs.join("a1-on-host.json5");
-    let a1_file = std::fs::read_to_string(certs.join("actor-a1.json5")).unwrap();
+    let replica_on_host = certs.join("compose-1-on-host.json5");
+    let replica_file = std::fs::read_to_string(certs.join("actor-compose-1.json5")).unwrap();
     std::fs::write(
-        &a1_on_host,
-        a1_file.replace("/run/secrets", certs.to_str().unwrap()),
+        &replica_on_host,
+        replica_file.replace("/run/secrets", certs.to_str().unwrap()),
     )
     .unwrap();
     let port = csr_protocol::free_loopback_endpoint().unwrap();
@@ -278,6 +310,7 @@ fn deployment(topology: &Topology) {
     let project = Project {
         name: format!("csrtest{pid}{entry}"),
         file: topology.file,
+        actors: certs.join("compose-actors.yaml"),
         actor_network: topology.actor_network,
         env: vec![
             ("CSR_IMAGE", image.clone()),
@@ -287,7 +320,7 @@ fn deployment(topology: &Topology) {
         ],
     };
     run_ok(
-        &mut project.command(&["up", "-d", "--scale", "actor=0"]),
+        &mut project.command(&["up", "-d", "learner"]),
         "docker-compose up (no actor yet)",
     );
     let learner = format!("{}_learner_1", project.name);
@@ -333,9 +366,10 @@ fn deployment(topology: &Topology) {
         actors_alive(&log).is_empty() && !log.contains("actor="),
         "an actor without a certificate reached the learner:\n{log}"
     );
-    // a1's certificate under a2's id: it joins the session (it has a certificate), but access
-    // control refuses its hello on a2's key (and whatever it would put under a2's keys), so
-    // it never joins the run and gives up after its join timeout.
+    // A replica's certificate (compose-1's) under another id, a2: it joins the session (it
+    // has a certificate), but access control refuses its hello on a2's key (and whatever it
+    // would put under a2's keys), so it never joins the run and gives up after its join
+    // timeout. Each replica has a certificate of its own, so no replica can act as another.
     let impostor = format!("{}_impostor", project.name);
     run_ok(
         &mut project.actor(
@@ -346,7 +380,7 @@ fn deployment(topology: &Topology) {
                 "--id",
                 "a2",
                 "--zenoh-config",
-                "/run/secrets/actor-a1.json5",
+                "/run/secrets/actor-compose-1.json5",
                 "--join-timeout",
                 "20",
             ],
@@ -354,7 +388,7 @@ fn deployment(topology: &Topology) {
         "docker run (the impostor)",
     );
     run_ok(
-        &mut project.command(&["up", "-d", "--scale", "actor=2"]),
+        &mut project.command(&["up", "-d"]),
         "docker-compose up (two actors)",
     );
     wait_for("two actors", Duration::from_secs(180), &project, || {
@@ -364,23 +398,23 @@ fn deployment(topology: &Topology) {
     wait_for("an evaluation", Duration::from_secs(240), &project, || {
         project.logs("learner").contains("evaluation step=")
     });
-    // a1's certificate putting `control` from this host, through the published port (only
-    // the learner and the operator may): no actor stops.
+    // compose-1's certificate putting `control` from this host, through the published port
+    // (only the learner and the operator may): no actor stops.
     let config = repo().join("configs/pointmaze-u.toml");
     common::put_control_stop(
         "compose",
         &format!("tls/localhost:{port}"),
-        &a1_on_host,
+        &replica_on_host,
         &config,
     );
     std::thread::sleep(Duration::from_secs(5));
     let log = project.logs("learner");
     assert!(
         !log.contains("actor left"),
-        "an actor stopped on a1's control message:\n{log}"
+        "an actor stopped on compose-1's control message:\n{log}"
     );
     for n in [1, 2] {
-        let actor = format!("{}_actor_{n}", project.name);
+        let actor = format!("{}_actor-{n}_1", project.name);
         assert_eq!(project.inspect(&actor, "{{.RestartCount}}"), "0", "{actor}");
     }
     // The impostor has given up, unanswered.
@@ -394,13 +428,13 @@ fn deployment(topology: &Topology) {
     // One actor's process killed (a crash: `docker kill` would count as a manual stop, which
     // restart policies leave alone): compose starts it again (restart: unless-stopped) and it
     // rejoins with the newest weights.
-    let container = format!("{}_actor_1", project.name);
+    let container = format!("{}_actor-1_1", project.name);
     let inspect = run_ok(
         Command::new("docker").args(["inspect", "-f", "{{.State.Pid}}", &container]),
         "docker inspect",
     );
     let actor_pid = String::from_utf8_lossy(&inspect.stdout).trim().to_string();
-    let killed_id = actor_id(&project, &container);
+    let killed_id = "compose-1";
     let before_kill = project.logs("learner").lines().count();
     run_ok(Command::new("kill").args(["-9", &actor_pid]), "kill -9");
     // The container keeps its host name, so the actor comes back under the same id as a new
@@ -433,10 +467,9 @@ fn deployment(topology: &Topology) {
     // within 40 s). After the cut the actor
     // publishes again, and nothing it sent before the cut is taken twice (the intake refuses
     // a chunk that does not come after the last one taken).
-    let cut = format!("{}_actor_2", project.name);
+    let cut = format!("{}_actor-2_1", project.name);
     let network = project.network();
-    let cut_id = actor_id(&project, &cut);
-    let cut_steps = || actor_steps(&copied_metrics(&learner, &dir), &cut_id);
+    let cut_steps = || actor_steps(&copied_metrics(&learner, &dir), "compose-2");
     let steps_before_cut = cut_steps();
     let progress_before = project.logs("learner").matches("progress: ").count();
     run_ok(
@@ -546,12 +579,23 @@ fn deployment(topology: &Topology) {
     let _ = std::fs::remove_dir_all(Path::new(&dir));
 }
 
-/// The actor id of a compose actor container: `actor-<its host name>-1`.
-fn actor_id(project: &Project, container: &str) -> String {
-    format!(
-        "actor-{}-1",
-        project.inspect(container, "{{.Config.Hostname}}")
-    )
+/// `make-certs.sh DIR/certs --replicas 2` for a topology, with paths as the containers see
+/// them: the CA, the learner's, the router's, the operator's and two actors' certificates,
+/// and `compose-actors.yaml`.
+fn make_certs(dir: &Path, topology: &Topology) -> PathBuf {
+    let certs = dir.join("certs");
+    run_ok(
+        Command::new(repo().join("deploy/make-certs.sh"))
+            .arg(&certs)
+            .args(["--replicas", "2"])
+            .env(
+                topology.hosts_variable,
+                format!("{},localhost", topology.entry),
+            )
+            .env("CSR_CERT_DIR", "/run/secrets"),
+        "make-certs.sh",
+    );
+    certs
 }
 
 /// The last `actor/<id>/env_steps` of a `metrics.csv` (0 before the first).

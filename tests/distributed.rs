@@ -142,6 +142,31 @@ impl LearnerSetup {
         Node::new(session, keys, Codec::default(), shapes.clone())
     }
 
+    /// The Rust test client joined as actor `tester` (instance 1), as `csr actor` joins: its
+    /// liveliness token first (the learner lets an actor without one go after its grace), its
+    /// hello answered, and a publisher on its own episodes key that the learner has matched.
+    async fn joined_tester(
+        &self,
+        shapes: &csr_protocol::Shapes,
+    ) -> (
+        csr_protocol::Node,
+        impl Sized,
+        csr_protocol::Publisher<csr_protocol::EpisodeChunk>,
+    ) {
+        let node = self.client(shapes).await;
+        let keys = node.keys().clone();
+        let alive = node.declare_alive("tester").await.unwrap();
+        node.fetch_latest_bundle(&tester_hello(shapes, 1), Duration::from_secs(60))
+            .await
+            .unwrap();
+        let mine = node
+            .publisher(keys.episodes("tester").unwrap())
+            .await
+            .unwrap();
+        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        (node, alive, mine)
+    }
+
     /// `csr actor --id id` joining this setup's learner, with `extra` flags, logging to
     /// `<id>.log`.
     fn spawn_actor(&self, id: &str, extra: &[&str]) -> Reaped {
@@ -191,19 +216,9 @@ impl LearnerSetup {
 
 /// Rows `(env_step, key, value)` of a run's metrics.csv.
 fn metrics(run_dir: &Path) -> Vec<(u64, String, f64)> {
-    let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else {
-        return Vec::new();
-    };
-    text.lines()
-        .skip(1)
-        .filter_map(|line| {
-            let mut parts = line.split(',');
-            let step = parts.next()?.parse().ok()?;
-            let _wall = parts.next()?;
-            let key = parts.next()?.to_string();
-            let value = parts.next()?.parse().ok()?;
-            Some((step, key, value))
-        })
+    let rows = csr_learner::metrics::read_rows(&run_dir.join("metrics.csv")).unwrap_or_default();
+    rows.into_iter()
+        .map(|row| (row.env_step, row.key, row.value))
         .collect()
 }
 
@@ -471,6 +486,55 @@ fn a_lockstep_run_repeats_itself_bit_for_bit() {
 }
 
 #[test]
+fn a_lockstep_run_stopped_and_resumed_repeats_the_run_that_did_not_stop() {
+    let dir = scratch("lockstep-resume");
+    let config = small_config(&dir);
+    let train = |run_dir: &Path, steps: &str, resume: bool| {
+        let mut command = Command::new(CSR);
+        command.args(["train", "--lockstep", "--steps", steps]);
+        match resume {
+            true => command.args(["--resume", run_dir.to_str().unwrap()]),
+            false => command
+                .args(["--config", config.to_str().unwrap(), "--seed", "3"])
+                .args(["--run-dir", run_dir.to_str().unwrap()]),
+        };
+        let out = command.output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{}: {stderr}", run_dir.display());
+    };
+    let (straight, stopped) = (dir.join("straight"), dir.join("stopped"));
+    train(&straight, "3000", false);
+    // Stopped past the first evaluation (1500) and past the representation's and RND's first
+    // rounds, then resumed: a new learner process and a new actor.
+    train(&stopped, "1700", false);
+    train(&stopped, "3000", true);
+    // The rows a process counts for itself (how many messages it refused) start again with it.
+    let rows = |run_dir: &Path| {
+        let mut rows = reproducible_rows(run_dir);
+        rows.retain(|row| !row.contains(csr_learner::metrics::keys::REJECTED_MESSAGES));
+        rows.sort();
+        rows
+    };
+    let (straight, stopped) = (rows(&straight), rows(&stopped));
+    for key in [",losses/repr_loss,", ",eval/success_rate,"] {
+        let past_the_stop = |rows: &[String]| {
+            rows.iter()
+                .filter(|row| row.contains(key))
+                .filter(|row| row.split(',').next().unwrap().parse::<u64>().unwrap() > 1700)
+                .count()
+        };
+        assert!(past_the_stop(&straight) > 0, "no {key} row past the stop");
+    }
+    for (k, (a, b)) in straight.iter().zip(&stopped).enumerate() {
+        assert_eq!(
+            a, b,
+            "row {k} (sorted) of the run without a stop and the resumed one"
+        );
+    }
+    assert_eq!(straight.len(), stopped.len());
+}
+
+#[test]
 fn a_bad_config_exits_with_code_2_naming_the_key() {
     let dir = scratch("bad-config");
     let path = dir.join("bad.toml");
@@ -602,6 +666,20 @@ fn intake_counters(run_dir: &Path) -> (f64, f64) {
 /// Steps of [`test_episode`].
 const TEST_EPISODE_STEPS: usize = 50;
 
+/// Stats of `actor` having taken `env_steps` steps in one episode, at 1 step/s, unthrottled.
+fn test_stats(actor: &str, env_steps: u64) -> csr_protocol::ActorStats {
+    csr_protocol::ActorStats {
+        actor_id: actor.into(),
+        env_steps,
+        episodes: 1,
+        steps_per_second: 1.0,
+        policy_version: 0,
+        version_lag: 0,
+        throttled_seconds: 0.0,
+        rejected_messages: 0,
+    }
+}
+
 /// A whole episode of `TEST_EPISODE_STEPS` steps from `actor`, with id `id`.
 fn test_episode(shapes: &csr_protocol::Shapes, actor: &str, id: u64) -> csr_protocol::EpisodeChunk {
     csr_protocol::EpisodeChunk {
@@ -681,20 +759,8 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     let episode = |actor: &str, id: u64| test_episode(&shapes, actor, id);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let node = setup.client(&shapes).await;
+        let (node, _alive, mine) = setup.joined_tester(&shapes).await;
         let keys = node.keys().clone();
-        // Its liveliness token first, as `csr actor` does: the learner lets an actor without
-        // one go after its grace.
-        let _alive = node.declare_alive("tester").await.unwrap();
-        let hello = tester_hello(&shapes, 1);
-        node.fetch_latest_bundle(&hello, Duration::from_secs(60))
-            .await
-            .unwrap();
-        let mine = node
-            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
-            .await
-            .unwrap();
-        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
         mine.put(&episode("tester", 0)).await.unwrap();
         wait_for("the first episode", Duration::from_secs(30), || {
             intake_counters(run_dir) == (0.0, STEPS as f64)
@@ -735,19 +801,26 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         stranger.put(&episode("stranger", 0)).await.unwrap();
         // 5. Ids that would break a metric key, sent as raw bytes past the key builder.
         let codec = Codec::default();
-        let comma_stats = ActorStats {
-            actor_id: "a,b".into(),
-            env_steps: 1,
-            episodes: 1,
-            steps_per_second: 1.0,
-            policy_version: 0,
-            version_lag: 0,
-            throttled_seconds: 0.0,
-            rejected_messages: 0,
-        };
+        let comma_stats = test_stats("a,b", 1);
         let raw_key = format!("csr/{run_id}/stats/a,b");
         let bytes = codec.encode(&comma_stats).unwrap();
         node.session().put(&raw_key, bytes).await.unwrap();
+        // 6. Forged stats (issue 35): a negative wait on a joined actor's key, and stats of
+        // an actor that never said hello.
+        let forged = ActorStats {
+            actor_id: "tester".into(),
+            env_steps: 1_000_000_000_000,
+            throttled_seconds: -5.0,
+            ..comma_stats.clone()
+        };
+        let stats = node.publisher::<ActorStats>(keys.stats("tester").unwrap());
+        stats.await.unwrap().put(&forged).await.unwrap();
+        let strangers = ActorStats {
+            actor_id: "stranger".into(),
+            ..comma_stats.clone()
+        };
+        let stats = node.publisher::<ActorStats>(keys.stats("stranger").unwrap());
+        stats.await.unwrap().put(&strangers).await.unwrap();
         let bytes = codec.encode(&episode("a,b", 0)).unwrap();
         node.session()
             .put(format!("csr/{run_id}/episodes/a,b"), bytes)
@@ -761,11 +834,21 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     wait_for(
         "the refusals to be counted",
         Duration::from_secs(30),
-        || intake_counters(run_dir) == (9.0, (2 * STEPS) as f64),
+        || intake_counters(run_dir) == (11.0, (2 * STEPS) as f64),
     );
     let (rejected, low_size) = intake_counters(run_dir);
     assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
-    assert_eq!(rejected, 9.0, "log:\n{}", log_text(log));
+    assert_eq!(rejected, 11.0, "log:\n{}", log_text(log));
+    let rows = metrics(run_dir);
+    let forged_keys = rows
+        .iter()
+        .filter(|(_, key, _)| key.starts_with("actor/"))
+        .map(|(_, key, _)| key.as_str())
+        .collect::<Vec<_>>();
+    assert!(
+        forged_keys.is_empty(),
+        "forged stats recorded: {forged_keys:?}"
+    );
     assert!(
         learner.try_wait().unwrap().is_none(),
         "the learner died; log:\n{}",
@@ -822,17 +905,7 @@ fn an_actor_that_runs_past_its_credit_is_refused_and_let_go() {
     let _learner = setup.spawn_learner(&["--set", "td3.low_updates_per_step=0"]);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let node = setup.client(&shapes).await;
-        let keys = node.keys().clone();
-        let _alive = node.declare_alive("tester").await.unwrap();
-        node.fetch_latest_bundle(&tester_hello(&shapes, 1), Duration::from_secs(60))
-            .await
-            .unwrap();
-        let mine = node
-            .publisher::<EpisodeChunk>(keys.episodes("tester").unwrap())
-            .await
-            .unwrap();
-        mine.wait_matched(Duration::from_secs(10)).await.unwrap();
+        let (_node, _alive, mine) = setup.joined_tester(&shapes).await;
         // Forty whole episodes at once, never looking at the credit.
         for id in 0..40 {
             let episode = EpisodeChunk {
@@ -850,12 +923,98 @@ fn an_actor_that_runs_past_its_credit_is_refused_and_let_go() {
     );
     let text = log_text(&setup.log);
     assert!(text.contains("BeyondCredit"), "{text}");
-    let (rejected, low_size) = intake_counters(&setup.run_dir);
-    assert!(rejected >= 3.0, "rejected {rejected}");
+    // The refusals reach metrics.csv at the learner's next flush (every few seconds).
+    wait_for(
+        "the refusals in metrics.csv",
+        Duration::from_secs(60),
+        || intake_counters(&setup.run_dir).0 >= 3.0,
+    );
+    let (_, low_size) = intake_counters(&setup.run_dir);
     assert!(
         low_size < (40 * episode_steps) as f64,
         "the low-level replay holds {low_size} steps: the whole flood"
     );
+}
+
+#[test]
+fn an_actor_that_never_answers_an_evaluation_holds_one_and_is_not_asked_again() {
+    let setup = LearnerSetup::new("ghost");
+    let config = csr_config::Config::load(&setup.config).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    // Lockstep, so that a0 waits while an evaluation is out: the run cannot race to its end
+    // while the ghost holds one (a0 alone ran 5,500 steps in those 4 s).
+    let mut learner = setup.spawn_learner(&[
+        "--lockstep",
+        "--set",
+        "learner.eval_timeout_seconds=4",
+        "--set",
+        "learner.total_env_steps=7000",
+    ]);
+    // The ghost: a hello, a liveliness token and one episode, then silence (issue 35: it held
+    // every evaluation for 300 s, and the end of the run with it).
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let _ghost = runtime.block_on(async {
+        let (node, alive, mine) = setup.joined_tester(&shapes).await;
+        mine.put(&test_episode(&shapes, "tester", 0)).await.unwrap();
+        (node, alive)
+    });
+    let _actor = setup.spawn_actor("a0", &[]);
+    let status = exit_within(&mut learner, Duration::from_secs(300), &setup.log);
+    assert!(status.success(), "{}", log_text(&setup.log));
+    let text = log_text(&setup.run_dir.join("learner.log"));
+    let missed: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("did not answer an evaluation in time"))
+        .collect();
+    assert_eq!(missed.len(), 1, "{text}");
+    assert!(missed[0].contains("tester"), "{}", missed[0]);
+    // Every evaluation after the ghost's miss asked a0 alone, for all of the episodes.
+    let after: Vec<&str> = text
+        .split("did not answer an evaluation in time")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains(" evaluation step="))
+        .collect();
+    let rows = metrics(&setup.run_dir);
+    let evaluations = values(&rows, "eval/success_rate").len();
+    assert!(
+        evaluations >= 4,
+        "{evaluations} evaluations in 7,000 steps:\n{text}"
+    );
+    // The held one is recorded first, with the episodes that came (a0's one of two).
+    let (held, later) = after.split_first().expect("the held evaluation recorded");
+    assert!(held.contains("episodes=1"), "{held}");
+    assert!(later.len() >= 3, "{text}");
+    for line in later {
+        assert!(line.contains("episodes=2"), "{line}");
+    }
+}
+
+#[test]
+fn rounds_with_a_non_finite_loss_are_rolled_back_and_past_the_limit_stop_the_run_clearly() {
+    // A critic learning rate that blows every round up from any good state: each round is
+    // rolled back, and the third in a row stops the run (learner.max_non_finite_rounds = 3).
+    let setup = LearnerSetup::new("nonfinite");
+    let mut learner = setup.spawn_learner(&["--set", "td3.critic_lr=1e30"]);
+    let _actor = setup.spawn_actor("a0", &[]);
+    let status = exit_within(&mut learner, Duration::from_secs(240), &setup.log);
+    let text = log_text(&setup.run_dir.join("learner.log"));
+    assert!(!status.success(), "{text}");
+    let rollbacks = text.matches("the round is dropped and the weights rolled back");
+    assert_eq!(rollbacks.count(), 2, "{text}");
+    let stopped = log_text(&setup.log);
+    assert!(
+        stopped.contains("3 rounds in a row with a non-finite loss"),
+        "{stopped}"
+    );
+    let rows = metrics(&setup.run_dir);
+    assert_eq!(values(&rows, "learner/rolled_back_rounds"), [1.0, 2.0]);
+    // No loss of a dropped round was recorded.
+    let losses = rows.iter().filter(|(_, key, _)| key.starts_with("losses/"));
+    for (step, key, value) in losses {
+        assert!(value.is_finite(), "{key} = {value} at {step}");
+    }
 }
 
 #[test]
@@ -1364,6 +1523,105 @@ fn actors_keep_their_networks_through_a_learner_restart_and_rejoin_the_resumed_o
     }
 }
 
+/// Puts, as raw bytes from a session of `zenoh_config` connected to `connect`, a chunk of
+/// `victim`'s with episode id 10^9 on its `episodes/<id>` key and stats of 10^12 env steps on
+/// its `stats/<id>` key, three times each.
+fn forge_on_keys_of(victim: &str, setup: &LearnerSetup, connect: &str, zenoh_config: &Path) {
+    use csr_protocol::{Codec, EpisodeChunk, RunAddress};
+
+    let config = csr_config::Config::load(&setup.config).unwrap();
+    let shapes = csr_learner::run_shapes(&config).unwrap();
+    let chunk = EpisodeChunk {
+        episode_id: 1_000_000_000,
+        ..test_episode(&shapes, victim, 0)
+    };
+    let stats = test_stats(victim, 1_000_000_000_000);
+    let codec = Codec::default();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let address = RunAddress {
+            run_id: setup.run_id.clone(),
+            listen: Vec::new(),
+            connect: vec![connect.to_string()],
+            zenoh_config: Some(zenoh_config.to_path_buf()),
+        };
+        let (session, keys) = address.open().await.unwrap();
+        let puts = [
+            (
+                keys.episodes(victim).unwrap(),
+                codec.encode(&chunk).unwrap(),
+            ),
+            (keys.stats(victim).unwrap(), codec.encode(&stats).unwrap()),
+        ];
+        for _ in 0..3 {
+            for (key, bytes) in &puts {
+                session.put(key, bytes.clone()).await.unwrap();
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    });
+}
+
+/// Whether, with `victim`'s own certificate (`victim_config`), a credit of 10^12 env steps put
+/// on `credit/<victim>` (a copy of a real one, so of the actor's instance) reaches a subscriber
+/// of the operator's certificate (`watcher_config`) that hears the learner's real credits.
+/// Returns (real credits heard, forged credit heard).
+fn self_granted_credit_heard(
+    victim: &str,
+    setup: &LearnerSetup,
+    connect: &str,
+    victim_config: &Path,
+    watcher_config: &Path,
+) -> (bool, bool) {
+    use csr_protocol::{Codec, Credit, RunAddress};
+
+    const FORGED: u64 = 1_000_000_000_000;
+    let codec = Codec::default();
+    let address = |config: &Path| RunAddress {
+        run_id: setup.run_id.clone(),
+        listen: Vec::new(),
+        connect: vec![connect.to_string()],
+        zenoh_config: Some(config.to_path_buf()),
+    };
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let (watcher, keys) = address(watcher_config).open().await.unwrap();
+        let key = keys.credit(victim).unwrap();
+        let credits = watcher.declare_subscriber(&key).await.unwrap();
+        let (forger, _) = address(victim_config).open().await.unwrap();
+        let (mut real, mut forged, mut put) = (None::<Credit>, false, 0);
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
+        while tokio::time::Instant::now() < deadline && put < 10 {
+            let wait = tokio::time::timeout(Duration::from_millis(200), credits.recv_async());
+            if let Ok(Ok(sample)) = wait.await {
+                let credit: Credit = codec.decode(&sample.payload().to_bytes()).unwrap();
+                match credit.allowed_env_steps >= FORGED {
+                    true => forged = true,
+                    false => real = Some(credit),
+                }
+            }
+            if let Some(credit) = &real {
+                let forgery = Credit {
+                    allowed_env_steps: FORGED,
+                    ..credit.clone()
+                };
+                forger
+                    .put(&key, codec.encode(&forgery).unwrap())
+                    .await
+                    .unwrap();
+                put += 1;
+            }
+        }
+        // The last forgeries' time to arrive.
+        let until = tokio::time::Instant::now() + Duration::from_secs(2);
+        while let Ok(Ok(sample)) = tokio::time::timeout_at(until, credits.recv_async()).await {
+            let credit: Credit = codec.decode(&sample.payload().to_bytes()).unwrap();
+            forged |= credit.allowed_env_steps >= FORGED;
+        }
+        (real.is_some(), forged)
+    })
+}
+
 /// Runs `deploy/make-certs.sh` into `dir` for `actors`, for a learner on 127.0.0.1.
 fn make_certs(dir: &Path, actors: &[&str]) {
     let status = Command::new(repo().join("deploy/make-certs.sh"))
@@ -1383,7 +1641,7 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
         dir, run_dir, log, ..
     } = &setup;
     let certs = dir.join("certs");
-    make_certs(&certs, &["a1"]);
+    make_certs(&certs, &["a1", "a2"]);
     let port = setup.endpoint.rsplit(':').next().unwrap();
     let endpoint = format!("tls/127.0.0.1:{port}");
     let learner_config = certs.join("learner.json5");
@@ -1450,6 +1708,35 @@ fn over_mutual_tls_only_actors_with_a_certificate_join_and_each_only_on_its_own_
     wait_for("a1 to train on", Duration::from_secs(120), || {
         steps_of("a1") >= before + 1000.0
     });
+    // a1's own certificate granting a1 a credit of 10^12 env steps: `credit/a1` is
+    // subscribe-only for actors, so the forgery reaches nobody (a subscriber with the
+    // operator's certificate hears the learner's credits, not it).
+    let (real, forged) = self_granted_credit_heard(
+        "a1",
+        &setup,
+        &endpoint,
+        &a1_config,
+        &certs.join("operator.json5"),
+    );
+    assert!(real, "no credit of the learner's heard on credit/a1");
+    assert!(!forged, "a1's self-granted credit went through");
+    // a2's own certificate putting raw bytes on a1's keys: a chunk of a1's with an episode id
+    // far ahead (taken, it would make a1's real chunks duplicates) and stats of 10^12 steps.
+    forge_on_keys_of("a1", &setup, &endpoint, &certs.join("actor-a2.json5"));
+    let before = steps_of("a1");
+    wait_for("a1 to train on", Duration::from_secs(120), || {
+        steps_of("a1") >= before + 1000.0
+    });
+    let text = log_text(log);
+    assert!(
+        !text.contains("Duplicate"),
+        "a forged chunk was taken:\n{text}"
+    );
+    let a1_steps = values(&metrics(run_dir), "actor/a1/env_steps");
+    assert!(
+        a1_steps.iter().all(|&steps| steps < 1e12),
+        "forged stats recorded"
+    );
     // Nothing of the impostor's arrived under a2's id: no hello, no stats, no liveliness
     // token, no chunk.
     let rows = metrics(run_dir);

@@ -30,11 +30,11 @@ fn csr_train_learns_pointmaze_u() {
         .status()
         .unwrap();
     assert!(status.success());
-    let csv = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
-    let best = csv
-        .lines()
-        .filter(|line| line.contains(",eval/success_rate,"))
-        .filter_map(|line| line.rsplit(',').next()?.parse::<f64>().ok())
+    let rows = csr_learner::metrics::read_rows(&run_dir.join("metrics.csv")).unwrap();
+    let best = rows
+        .iter()
+        .filter(|row| row.key == "eval/success_rate")
+        .map(|row| row.value)
         .fold(0.0, f64::max);
     assert!(best >= 0.8, "best evaluation success rate {best} < 0.8");
 }

@@ -62,6 +62,42 @@ fn curves_of_a_sweep_and_a_run_make_one_png_with_a_group_per_config() {
 }
 
 #[test]
+fn curves_grouped_by_a_setting_make_one_curve_per_value_and_refuse_an_unknown_setting() {
+    let dir = scratch("plot-group-by");
+    let runs = [
+        run(&dir, "a", 0, false, &[0.0, 0.4]),
+        run(&dir, "b", 1, false, &[0.1, 0.6]),
+        run(&dir, "c", 0, true, &[0.0, 0.1]),
+    ];
+    let plot = |group_by: &[&str]| {
+        let mut command = Command::new(CSR);
+        command.args(["plot", "curves"]).args(&runs);
+        command.arg("-o").arg(dir.join("grouped.png"));
+        for setting in group_by {
+            command.args(["--group-by", setting]);
+        }
+        command.output().unwrap()
+    };
+    for (group_by, groups) in [
+        (&["exploration.rnd"][..], "3 runs in 2 groups"),
+        (&["method"][..], "3 runs in 1 groups"),
+        (&["method", "exploration.rnd"][..], "3 runs in 2 groups"),
+    ] {
+        let output = plot(group_by);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(output.status.success(), "{group_by:?}: {stderr}");
+        assert!(stderr.contains(groups), "{group_by:?}: {stderr}");
+    }
+    let output = plot(&["exploration.nothing"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--group-by exploration.nothing: no such setting"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn curves_refuse_a_folder_without_runs_and_a_missing_metric() {
     let dir = scratch("plot-refusals");
     let empty = dir.join("empty");
@@ -84,6 +120,53 @@ fn curves_refuse_a_folder_without_runs_and_a_missing_metric() {
     let output = plot(&["--metric", "eval/nothing"], &one);
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("no `eval/nothing` values"));
+}
+
+#[test]
+fn a_png_output_in_a_missing_folder_or_not_named_png_is_refused_naming_it() {
+    let dir = scratch("plot-outputs");
+    let one = run(&dir, "one", 0, false, &[0.5]);
+    let missing = dir.join("missing/x.png");
+    let not_png = dir.join("x.jpeg");
+    let cases: [(Vec<&std::ffi::OsStr>, &str); 3] = [
+        (
+            vec![
+                "plot".as_ref(),
+                "curves".as_ref(),
+                one.as_os_str(),
+                "-o".as_ref(),
+                missing.as_os_str(),
+            ],
+            "does not exist",
+        ),
+        (
+            vec![
+                "plot".as_ref(),
+                "curves".as_ref(),
+                one.as_os_str(),
+                "-o".as_ref(),
+                not_png.as_os_str(),
+            ],
+            "name it *.png",
+        ),
+        (
+            vec![
+                "tasks".as_ref(),
+                "--render".as_ref(),
+                "pointmaze-u".as_ref(),
+                missing.as_os_str(),
+            ],
+            "does not exist",
+        ),
+    ];
+    for (args, needle) in cases {
+        let output = Command::new(CSR).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(stderr.contains("x."), "the file is named: {stderr}");
+        assert!(!stderr.contains("ImageError"), "{stderr}");
+    }
 }
 
 #[test]

@@ -152,7 +152,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
     tracing::info!(actor = %id, version = first.version, "joined");
 
     let base_seed = episode_seed_base(config.learner.seed, id);
-    let mut rng = StdRng::seed_from_u64(base_seed);
+    let mut seeds = EpisodeSeeds::new(base_seed);
     let mut counters = Counters {
         env_steps: 0,
         episodes: 0,
@@ -295,7 +295,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
                     id,
                     request,
                     0.0, // the paper's protocol: deterministic
-                    &mut StdRng::seed_from_u64(eval_seed(base_seed, request.id)),
+                    &mut StdRng::seed_from_u64(eval_seed(base_seed, request.policy_version)),
                     &mut |_| {},
                 )?;
                 runtime.block_on(channels.eval_results.put(&result))?;
@@ -329,11 +329,12 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
             counters.throttled += waited.elapsed();
         }
 
-        let episode_id = counters.episodes;
+        let seed = seeds.next(policies.version());
+        let mut rng = StdRng::seed_from_u64(seed);
         let label = EpisodeLabel {
             actor_id: id.clone(),
-            episode_id,
-            seed: base_seed.wrapping_add(episode_id),
+            episode_id: counters.episodes,
+            seed,
         };
         let goal = task.sample_training_goal(&mut rng);
         let mut failed = None;
@@ -523,10 +524,50 @@ fn take_bundle(
     }
 }
 
-/// The seed of the random numbers of evaluation request `request_id` (goals where the task
-/// draws them), from the actor's episode seed base.
-fn eval_seed(base_seed: u64, request_id: u64) -> u64 {
-    base_seed ^ request_id.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+/// The seed of the random numbers of an evaluation on `policy_version` (goals where the task
+/// draws them), from the actor's episode seed base. By version, not by request id, so that a
+/// resumed run (whose learner counts requests afresh) draws what the run that did not stop drew.
+/// Rotated, so that it is not the seed of the first training episode on that version.
+fn eval_seed(base_seed: u64, policy_version: u64) -> u64 {
+    (base_seed ^ policy_version.wrapping_mul(0x9e37_79b9_7f4a_7c15)).rotate_left(17)
+}
+
+/// The seeds of an actor's training episodes (the reset, the goal, the exploration): one per
+/// episode from the base, the policy version the episode starts on and how many episodes this
+/// actor started on that version before. Not one stream from the base: an actor that starts
+/// again on a resumed run starts on the version the run had reached, so in lockstep mode (one
+/// episode per version) the resumed run draws what the run that did not stop drew.
+#[derive(Debug)]
+struct EpisodeSeeds {
+    base: u64,
+    version: u64,
+    on_version: u64,
+}
+
+impl EpisodeSeeds {
+    fn new(base: u64) -> Self {
+        EpisodeSeeds {
+            base,
+            version: 0,
+            on_version: 0,
+        }
+    }
+
+    /// The seed of the next episode, which starts on `version`.
+    fn next(&mut self, version: u64) -> u64 {
+        if version != self.version {
+            self.version = version;
+            self.on_version = 0;
+        }
+        let seed = self.base
+            ^ version.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ self
+                .on_version
+                .wrapping_mul(0xbf58_476d_1ce4_e5b9)
+                .rotate_left(31);
+        self.on_version += 1;
+        seed
+    }
 }
 
 /// The base of an actor's episode seeds: the run seed mixed with the actor id (FNV-1a), so
@@ -590,4 +631,43 @@ pub fn evaluate(
         episodes: request.episodes,
         returns,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashSet;
+
+    use super::*;
+
+    #[test]
+    fn episode_seeds_depend_on_the_version_not_on_how_long_the_actor_ran() {
+        let mut long_running = EpisodeSeeds::new(7);
+        for version in 0..5 {
+            long_running.next(version);
+            long_running.next(version);
+        }
+        let first_on_5 = long_running.next(5);
+        // An actor that starts on a resumed run at version 5.
+        let mut fresh = EpisodeSeeds::new(7);
+        assert_eq!(fresh.next(5), first_on_5);
+
+        let mut seeds = EpisodeSeeds::new(7);
+        let mut seen = HashSet::new();
+        for version in 0..50 {
+            for _ in 0..5 {
+                assert!(seen.insert(seeds.next(version)), "a seed drawn twice");
+            }
+        }
+        for version in 0..50 {
+            assert!(
+                !seen.contains(&eval_seed(7, version)),
+                "an evaluation seed on a training one"
+            );
+        }
+        assert_ne!(
+            EpisodeSeeds::new(8).next(5),
+            first_on_5,
+            "another base, other seeds"
+        );
+    }
 }

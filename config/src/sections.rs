@@ -723,6 +723,10 @@ pub struct LearnerConfig {
     pub eval_every_steps: u64,
     /// Episodes per evaluation (paper: 10), deterministic policy, fixed evaluation goal.
     pub eval_episodes: usize,
+    /// How long an evaluation waits for the actors it asked before it is recorded with the
+    /// episodes that came (or dropped, if none did). An actor that let it time out is not
+    /// asked again until it answers or restarts, so a silent actor holds one evaluation only.
+    pub eval_timeout_seconds: f64,
     /// Write a checkpoint every this many environment steps (and always on a clean stop).
     pub checkpoint_every_steps: u64,
     /// Also write one when this many minutes have passed since the last (0: by steps only), so
@@ -733,6 +737,10 @@ pub struct LearnerConfig {
     pub keep_network_snapshots: bool,
     /// Episodes kept in the store the representation samples from (L_nce, L_stb need episodes).
     pub episode_store_episodes: usize,
+    /// Update rounds with a NaN or infinite loss the learner rolls back (to the last learned
+    /// state that trained well, `learner/src/rollback.rs`) before it stops the run; the
+    /// count starts again once a good state is renewed.
+    pub max_non_finite_rounds: u32,
     /// Threads an update round runs on: 2 (the default) trains the high level, the
     /// representation and RND on a second thread beside the low-level TD3, whose batches a
     /// third samples ahead; 1 runs the same work in order on the calling thread, for debugging
@@ -748,10 +756,12 @@ impl Default for LearnerConfig {
             rate_margin_steps: 1_000,
             eval_every_steps: 50_000,
             eval_episodes: 10,
+            eval_timeout_seconds: 300.0,
             checkpoint_every_steps: 100_000,
             checkpoint_every_minutes: 30.0,
             keep_network_snapshots: true,
             episode_store_episodes: 2_000,
+            max_non_finite_rounds: 3,
             update_threads: 2,
         }
     }

@@ -202,6 +202,7 @@ impl Config {
         at_least_one("learner.rate_margin_steps", l.rate_margin_steps)?;
         at_least_one("learner.eval_every_steps", l.eval_every_steps)?;
         at_least_one("learner.eval_episodes", l.eval_episodes as u64)?;
+        positive("learner.eval_timeout_seconds", l.eval_timeout_seconds)?;
         at_least_one("learner.checkpoint_every_steps", l.checkpoint_every_steps)?;
         non_negative(
             "learner.checkpoint_every_minutes",
@@ -210,6 +211,10 @@ impl Config {
         at_least_one(
             "learner.episode_store_episodes",
             l.episode_store_episodes as u64,
+        )?;
+        at_least_one(
+            "learner.max_non_finite_rounds",
+            u64::from(l.max_non_finite_rounds),
         )?;
         if !(1..=2).contains(&l.update_threads) {
             return Err(fail(

@@ -19,16 +19,29 @@ fn every_shipped_config_loads_and_names_its_own_task() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             let config = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            let stem = path.file_stem().unwrap().to_str().unwrap();
+            // A variant of a task's config says what it varies after the task's name.
+            let variant = stem.strip_suffix("-distractors");
             assert_eq!(
-                path.file_stem().unwrap().to_str().unwrap(),
+                variant.unwrap_or(stem),
                 config.task.name,
                 "{} trains another task than its name says",
                 path.display()
             );
-            seen += 1;
+            seen += usize::from(variant.is_none());
         }
     }
     assert_eq!(seen, 8, "one config per task");
+}
+
+#[test]
+fn the_distractor_config_is_antmaze_u_with_two_distractors_and_nothing_else() {
+    let plain = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
+    let distractors = Config::load(configs_dir().join("antmaze-u-distractors.toml")).unwrap();
+    assert_eq!(distractors.task.distractors, 2);
+    let mut expected = plain;
+    expected.task.distractors = 2;
+    assert_eq!(distractors.to_toml_string(), expected.to_toml_string());
 }
 
 #[test]
@@ -118,6 +131,16 @@ fn impossible_values_name_their_key() {
             "update_threads = 2",
             "update_threads = 3",
             "learner.update_threads",
+        ),
+        (
+            "eval_timeout_seconds = 300.0",
+            "eval_timeout_seconds = 0.0",
+            "learner.eval_timeout_seconds",
+        ),
+        (
+            "max_non_finite_rounds = 3",
+            "max_non_finite_rounds = 0",
+            "learner.max_non_finite_rounds",
         ),
         (
             "nce_negatives = 32",

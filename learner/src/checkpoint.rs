@@ -31,9 +31,10 @@ use crate::trainer::{Trainer, state_files};
 mod writer;
 pub use writer::Writer;
 
-/// The checkpoint format this build writes and resumes from. Format 1 (no `format` key, no
-/// training state) still loads for evaluation.
-pub const FORMAT: u32 = 2;
+/// The checkpoint format this build writes and resumes from. Format 3 adds the episode
+/// statistics of the representation round in progress to the learner state; formats 1 (no
+/// `format` key, no training state) and 2 still load for evaluation.
+pub const FORMAT: u32 = 3;
 
 /// Name of the checkpoint folder inside a run folder.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
@@ -431,7 +432,9 @@ pub fn load_bundle(dir: &Path, config: &Config, shapes: Shapes) -> Result<Bundle
 /// As [`resume`], for everything but the contents of the files.
 pub fn verify(run_dir: &Path) -> Result<CheckpointState, CheckpointError> {
     let dir = checkpoint_dir(run_dir);
-    let config = load_config(&dir)?;
+    // From the run folder: `load_config` finds the checkpoint folder the same way, and names
+    // `<run>/checkpoint/state.toml` when it is missing.
+    let config = load_config(run_dir)?;
     let state = read_resumable_state(&dir, config.method)?;
     for name in state.checksums.keys() {
         read_checked(&dir, &state, name)?;
@@ -452,10 +455,11 @@ fn read_resumable_state(
             why: format!(
                 "checkpoint format {}, this csr resumes format {FORMAT} only{}",
                 state.format,
-                if state.format < FORMAT {
-                    " (an older csr saved networks only: `csr eval` still reads it)"
-                } else {
-                    ""
+                match state.format {
+                    1 => " (an older csr saved networks only: `csr eval` still reads it)",
+                    2 =>
+                        " (an older csr saved its training state without the episode statistics of the round in progress: `csr eval` still reads it)",
+                    _ => "",
                 }
             ),
         });
@@ -488,7 +492,9 @@ pub fn resume(
     backend: Backend,
 ) -> Result<(Trainer, CheckpointState), CheckpointError> {
     let dir = checkpoint_dir(run_dir);
-    let config = load_config(&dir)?;
+    // From the run folder: `load_config` finds the checkpoint folder the same way, and names
+    // `<run>/checkpoint/state.toml` when it is missing.
+    let config = load_config(run_dir)?;
     let state = read_resumable_state(&dir, config.method)?;
     let mut contents = BTreeMap::new();
     for name in state_files::of(config.method) {
@@ -635,26 +641,43 @@ mod tests {
             );
         }
 
-        // A checkpoint of the first format (no `format`, no checksums, no training state) is
-        // still evaluated, but not resumed.
-        save(&trainer, run_dir).unwrap();
+        // Checkpoints of older formats are still evaluated, but not resumed: format 1 (no
+        // `format`, no checksums, no training state) and format 2 (the learner state without
+        // the round's episode statistics; its checksums still checked).
         let state_path = saved.path.join(STATE_FILE);
-        std::fs::write(&state_path, "version = 0\nenv_steps = 0\nepisodes = 0\n").unwrap();
-        assert!(load_bundle(run_dir, trainer.config(), shapes).is_ok());
-        let text = resume(run_dir, Backend::default())
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            text.contains("format 1") && text.contains("csr eval"),
-            "{text}"
-        );
+        for format in ["format 1", "format 2"] {
+            save(&trainer, run_dir).unwrap();
+            let text = std::fs::read_to_string(&state_path).unwrap();
+            let older = match format {
+                "format 1" => "version = 0\nenv_steps = 0\nepisodes = 0\n".to_string(),
+                _ => text.replace(&format!("format = {FORMAT}"), "format = 2"),
+            };
+            std::fs::write(&state_path, older).unwrap();
+            assert!(load_bundle(run_dir, trainer.config(), shapes.clone()).is_ok());
+            let text = resume(run_dir, Backend::default())
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(text.contains(format) && text.contains("csr eval"), "{text}");
+        }
         std::fs::write(&state_path, "not = [a state").unwrap();
         let text = verify(run_dir).unwrap_err().to_string();
         assert!(
             text.contains("state.toml") && text.contains("not a csr checkpoint"),
             "{text}"
         );
+        // No state file: the error names the one that is missing (issue 35 saw
+        // `checkpoint/checkpoint/state.toml`).
+        let fresh = tempfile::tempdir().unwrap();
+        let saved = save(&trainer, fresh.path()).unwrap();
+        let state_path = saved.path.join(STATE_FILE);
+        std::fs::remove_file(&state_path).unwrap();
+        let text = resume(fresh.path(), Backend::default())
+            .err()
+            .unwrap()
+            .to_string();
+        let expected = state_path.display().to_string();
+        assert!(text.contains(&expected), "{text} does not name {expected}");
     }
 
     #[test]

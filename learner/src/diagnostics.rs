@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 use csr_tasks::Task;
 use csr_tasks::maze::Maze;
 use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
 
 use crate::assembly::Episode;
 
@@ -35,8 +36,9 @@ pub fn distance_left(z: &[f32], dim: usize, start: usize, end: usize, offset: &[
         .sqrt()
 }
 
-/// Subgoal statistics accumulated over the episodes of one representation round.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Subgoal statistics accumulated over the episodes of one representation round (saved in a
+/// checkpoint, so that a resumed run's first round reports the episodes before the stop too).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SubgoalStats {
     segments: u64,
     reached: u64,
@@ -160,7 +162,15 @@ pub struct MazeProbe {
     from_start: Vec<Vec<Option<usize>>>,
     /// Per cell, whether it is in the goal's arm.
     in_goal_arm: Vec<Vec<bool>>,
-    /// Per goal distance from the start: (episodes, successes) since the last drain.
+    /// Where the training episodes since the last drain went.
+    tally: GoalTally,
+}
+
+/// What [`MazeProbe`] counts of the training episodes since its last drain (saved in a
+/// checkpoint, as [`SubgoalStats`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GoalTally {
+    /// Per goal distance from the start: (episodes, successes).
     by_goal_distance: BTreeMap<usize, (u64, u64)>,
     episodes: u64,
     reached_goal_arm: u64,
@@ -193,10 +203,18 @@ impl MazeProbe {
             grid_xy,
             from_start,
             in_goal_arm,
-            by_goal_distance: BTreeMap::new(),
-            episodes: 0,
-            reached_goal_arm: 0,
+            tally: GoalTally::default(),
         })
+    }
+
+    /// The episodes counted since the last drain.
+    pub fn tally(&self) -> &GoalTally {
+        &self.tally
+    }
+
+    /// Goes on counting from `tally` (a resumed run's, [`Self::tally`] when it was saved).
+    pub fn restore_tally(&mut self, tally: GoalTally) {
+        self.tally = tally;
     }
 
     /// The width of the task's observations.
@@ -223,14 +241,15 @@ impl MazeProbe {
             .chunks_exact(self.obs_dim)
             .filter_map(|row| cell(row[0], row[1]))
             .any(|(i, j)| self.in_goal_arm[i][j]);
-        self.episodes += 1;
-        self.reached_goal_arm += u64::from(reached);
+        let tally = &mut self.tally;
+        tally.episodes += 1;
+        tally.reached_goal_arm += u64::from(reached);
         let distance = match episode.goal.as_slice() {
             [x, y, ..] => cell(*x, *y).and_then(|(i, j)| self.from_start[i][j]),
             _ => None,
         };
         if let Some(distance) = distance {
-            let (episodes, successes) = self.by_goal_distance.entry(distance).or_default();
+            let (episodes, successes) = tally.by_goal_distance.entry(distance).or_default();
             *episodes += 1;
             *successes += u64::from(episode.success);
         }
@@ -244,17 +263,17 @@ impl MazeProbe {
         diagnostics: &mut Vec<(&'static str, f32)>,
         by_goal_distance: &mut Vec<(usize, f32)>,
     ) {
-        if self.episodes > 0 {
-            let share = self.reached_goal_arm as f64 / self.episodes as f64;
+        let tally = std::mem::take(&mut self.tally);
+        if tally.episodes > 0 {
+            let share = tally.reached_goal_arm as f64 / tally.episodes as f64;
             diagnostics.push(("goal_arm_share", share as f32));
         }
         by_goal_distance.extend(
-            self.by_goal_distance
+            tally
+                .by_goal_distance
                 .iter()
                 .map(|(d, (n, s))| (*d, (*s as f64 / *n as f64) as f32)),
         );
-        self.by_goal_distance.clear();
-        (self.episodes, self.reached_goal_arm) = (0, 0);
     }
 }
 

@@ -19,11 +19,13 @@ pub enum LearnerError {
     /// its own config: bad input, nothing was started.
     #[error("cannot resume: {0}")]
     Resume(crate::checkpoint::CheckpointError),
-    /// A loss went NaN or infinite: training stopped before the weights were broadcast or
-    /// checkpointed, so the last checkpoint is the last good state.
+    /// A loss went NaN or infinite in `rounds` rounds, each rolled back, with no good state
+    /// between them (`learner.max_non_finite_rounds`): training stopped before the weights of
+    /// the last were broadcast or checkpointed, so the last checkpoint holds good weights.
     #[error(
-        "losses/{term} is {value} after {env_steps} env steps: training stopped; the last \
-         checkpoint (if any) holds the last good weights"
+        "losses/{term} is {value} after {env_steps} env steps: {rounds} rounds in a row with a \
+         non-finite loss (learner.max_non_finite_rounds), each rolled back: training stopped; \
+         the last checkpoint (if any) holds good weights"
     )]
     NonFiniteLoss {
         /// The loss's metric name.
@@ -32,6 +34,8 @@ pub enum LearnerError {
         value: f32,
         /// Env steps taken when it happened.
         env_steps: u64,
+        /// Rounds with a non-finite loss since the last good state.
+        rounds: u32,
     },
     /// Metrics could not be written, or the async runtime could not start.
     #[error("i/o: {0}")]

@@ -33,6 +33,7 @@ pub mod off_policy_correction;
 pub mod progress;
 pub mod rate_limiter;
 pub mod replay;
+pub mod rollback;
 pub mod segment;
 pub mod trainer;
 pub mod transitions;

@@ -22,9 +22,11 @@
 
 pub mod keys;
 
-mod crc32c;
 mod csv;
+mod rows;
 mod tensorboard;
+
+pub use rows::{MetricRow, parse_rows, read_rows};
 
 use std::io;
 use std::path::{Path, PathBuf};

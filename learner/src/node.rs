@@ -3,7 +3,7 @@
 //! metrics and checkpoints, and tells the actors to stop at the end.
 
 use std::collections::{HashMap, HashSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -21,9 +21,10 @@ use crate::checkpoint;
 use crate::credits::CreditBoard;
 use crate::error::LearnerError;
 use crate::intake::{ChunkOrder, Limits, Refusal};
-use crate::metrics::{Metrics, RollingMean, SUCCESS_WINDOW, keys};
+use crate::metrics::{self, Metrics, RollingMean, SUCCESS_WINDOW, keys};
 use crate::progress::Progress;
-use crate::trainer::Trainer;
+use crate::rollback::RollbackGuard;
+use crate::trainer::{LearnedState, RoundReport, Trainer};
 
 /// How often the learner writes its buffered metrics to disk.
 const METRICS_FLUSH_INTERVAL: Duration = Duration::from_secs(2);
@@ -53,8 +54,11 @@ const CHUNKS_PER_TURN: usize = 64;
 /// later than its token goes (zenoh's lease is 10 s), a restarted one says hello at once.
 const TOKEN_GRACE: Duration = Duration::from_secs(2);
 
-/// How long an evaluation may wait for its results before it is recorded as it stands.
-const EVAL_TIMEOUT: Duration = Duration::from_secs(300);
+/// How many let-go actors the learner remembers for their return, and for how long: one that
+/// comes back later says hello again as a new instance (actors do after a credit silence), so
+/// forgetting it loses nothing but its partial episode.
+const DEPARTED_KEPT: usize = 1024;
+const DEPARTED_FOR: Duration = Duration::from_secs(3600);
 
 /// Chunks beyond its credit an actor instance may send before the learner lets it go.
 const CREDIT_OVERRUNS: u32 = 3;
@@ -106,6 +110,9 @@ struct KnownActor {
     last_lag: u64,
     /// The last chunk taken from this instance (duplicates and replays are refused).
     order: ChunkOrder,
+    /// Whether it is asked to evaluate: false once it let an evaluation time out, true again
+    /// when any result of its arrives.
+    evaluates: bool,
 }
 
 impl KnownActor {
@@ -117,6 +124,7 @@ impl KnownActor {
             overruns: 0,
             last_lag: 0,
             order: ChunkOrder::default(),
+            evaluates: true,
         }
     }
 }
@@ -184,8 +192,9 @@ struct Learner<'a> {
     /// [`TOKEN_GRACE`] unless it comes (usually it follows the hello within milliseconds).
     awaiting_token: HashMap<String, Instant>,
     /// Actors let go, kept in case the same instance comes back (its token returns after a
-    /// pause or a network cut that outlasted zenoh's lease on this side only).
-    departed: HashMap<String, KnownActor>,
+    /// pause or a network cut that outlasted zenoh's lease on this side only), since when:
+    /// at most [`DEPARTED_KEPT`] of them, for at most [`DEPARTED_FOR`].
+    departed: HashMap<String, (KnownActor, Instant)>,
     pending_eval: Option<PendingEval>,
     next_eval: u64,
     eval_ids: u64,
@@ -204,6 +213,8 @@ struct Learner<'a> {
     dropped_steps: u64,
     started: Instant,
     updates_since: (Instant, u64),
+    /// The last good learned state, for a round with a non-finite loss.
+    rollback: RollbackGuard<LearnedState>,
 }
 
 /// Runs the learner until `learner.total_env_steps` (if set) or until `stop` is set; then
@@ -249,6 +260,51 @@ fn next_multiple(step: u64, every: u64) -> u64 {
     (step / every + 1) * every
 }
 
+/// The rolling training success of a run resumed from its checkpoint: the last
+/// [`SUCCESS_WINDOW`] episode successes its `metrics.csv` kept (the rows up to the checkpoint),
+/// so that `charts/success_rate` goes on as if the run had not stopped.
+fn resumed_successes(run_dir: &Path) -> Result<RollingMean, LearnerError> {
+    let rows = metrics::read_rows(&metrics::csv_path(run_dir))?;
+    let successes: Vec<f64> = rows
+        .iter()
+        .filter(|row| row.key == keys::EPISODE_SUCCESS)
+        .map(|row| row.value)
+        .collect();
+    let mut recent = RollingMean::new(SUCCESS_WINDOW);
+    for &success in &successes[successes.len().saturating_sub(SUCCESS_WINDOW)..] {
+        recent.push(success);
+    }
+    Ok(recent)
+}
+
+/// Forgets the let-go actors that left more than [`DEPARTED_FOR`] ago, then the oldest beyond
+/// [`DEPARTED_KEPT`].
+fn prune_departed<T>(departed: &mut HashMap<String, (T, Instant)>, now: Instant) {
+    departed.retain(|_, (_, since)| now.saturating_duration_since(*since) < DEPARTED_FOR);
+    while departed.len() > DEPARTED_KEPT {
+        let oldest = departed.iter().min_by_key(|(_, (_, since))| *since);
+        let Some(id) = oldest.map(|(id, _)| id.clone()) else {
+            break;
+        };
+        departed.remove(&id);
+    }
+}
+
+/// The actors an evaluation asks (and waits for): those that have sent training data (a hello
+/// alone does not make an evaluator) and did not let their last evaluation time out; all that
+/// have sent data when every one of them did.
+fn evaluators(actors: &HashMap<String, KnownActor>) -> HashSet<String> {
+    let working = || actors.iter().filter(|(_, a)| a.received_steps > 0);
+    let answering: HashSet<String> = working()
+        .filter(|(_, a)| a.evaluates)
+        .map(|(id, _)| id.clone())
+        .collect();
+    match answering.is_empty() {
+        true => working().map(|(id, _)| id.clone()).collect(),
+        false => answering,
+    }
+}
+
 impl<'a> Learner<'a> {
     /// Opens the session, declares everything, builds the trainer and broadcasts version 0.
     fn start(options: &'a LearnerOptions) -> Result<Self, LearnerError> {
@@ -282,7 +338,7 @@ impl<'a> Learner<'a> {
                 node,
             })
         })?;
-        let (trainer, metrics) = if options.resume {
+        let (trainer, metrics, recent_successes) = if options.resume {
             let (trainer, state) = checkpoint::resume(&options.run_dir, options.backend)
                 .map_err(LearnerError::Resume)?;
             tracing::info!(
@@ -292,10 +348,12 @@ impl<'a> Learner<'a> {
                 "resuming from the checkpoint"
             );
             let metrics = Metrics::resume(&options.run_dir, state.env_steps)?;
-            (trainer, metrics)
+            let recent_successes = resumed_successes(&options.run_dir)?;
+            (trainer, metrics, recent_successes)
         } else {
             let trainer = Trainer::new(config, shapes.clone(), options.backend)?;
-            (trainer, Metrics::create(&options.run_dir)?)
+            let metrics = Metrics::create(&options.run_dir)?;
+            (trainer, metrics, RollingMean::new(SUCCESS_WINDOW))
         };
         let steps = trainer.env_steps();
         let progress = Progress::new(config.learner.total_env_steps, steps);
@@ -313,12 +371,11 @@ impl<'a> Learner<'a> {
             lockstep: options.lockstep,
             runtime,
             channels,
-            trainer,
             metrics,
             progress,
             assembler: EpisodeAssembler::new(shapes.obs_dim),
             limits,
-            recent_successes: RollingMean::new(SUCCESS_WINDOW),
+            recent_successes,
             actors: HashMap::new(),
             tokens: HashSet::new(),
             leaving: HashMap::new(),
@@ -350,6 +407,11 @@ impl<'a> Learner<'a> {
             dropped_steps: 0,
             started: Instant::now(),
             updates_since: (Instant::now(), 0),
+            rollback: RollbackGuard::new(
+                trainer.learned_state()?,
+                config.learner.max_non_finite_rounds,
+            ),
+            trainer,
         })
     }
 
@@ -403,7 +465,7 @@ impl<'a> Learner<'a> {
                     self.awaiting_token.remove(&id);
                     if self.leaving.remove(&id).is_some() {
                         tracing::info!(actor = %id, "actor's liveliness token back within the grace");
-                    } else if let Some(actor) = self.departed.remove(&id) {
+                    } else if let Some((actor, _)) = self.departed.remove(&id) {
                         // Back after a pause longer than zenoh's lease: the same instance, so
                         // its credit and chunk order go on where they were.
                         tracing::info!(actor = %id, "actor back");
@@ -440,7 +502,8 @@ impl<'a> Learner<'a> {
         tracing::warn!(actor = %id, "actor left");
         self.dropped_steps += self.assembler.forget(id) as u64;
         if let Some(actor) = self.actors.remove(id) {
-            self.departed.insert(id.to_owned(), actor);
+            self.departed.insert(id.to_owned(), (actor, Instant::now()));
+            prune_departed(&mut self.departed, Instant::now());
         }
         self.channels.credits.remove(id);
         if let Some(eval) = self.pending_eval.as_mut() {
@@ -521,28 +584,22 @@ impl<'a> Learner<'a> {
         )?;
 
         let report = self.trainer.train_round()?;
-        if let Some((term, value)) = report.non_finite_loss() {
-            // Nothing of this round leaves the learner; the actors are told to stop.
-            self.runtime
-                .block_on(self.channels.control.put(&Control::Stop))?;
-            return Err(LearnerError::NonFiniteLoss {
-                term,
-                value,
-                env_steps: self.trainer.env_steps(),
-            });
-        }
-        for (term, value) in &report.losses {
-            metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
-        }
-        for (term, value) in &report.diagnostics {
-            metrics.scalar(&keys::diagnostic(term), step, f64::from(*value))?;
-        }
-        for (cells, value) in &report.success_by_goal_distance {
-            let key = keys::train_success_by_goal_distance(*cells);
-            metrics.scalar(&key, step, f64::from(*value))?;
+        let rolled_back = self.guard_round(&report)?;
+        let metrics = &mut self.metrics;
+        if !rolled_back {
+            for (term, value) in &report.losses {
+                metrics.scalar(&keys::loss(term), step, f64::from(*value))?;
+            }
+            for (term, value) in &report.diagnostics {
+                metrics.scalar(&keys::diagnostic(term), step, f64::from(*value))?;
+            }
+            for (cells, value) in &report.success_by_goal_distance {
+                let key = keys::train_success_by_goal_distance(*cells);
+                metrics.scalar(&key, step, f64::from(*value))?;
+            }
         }
         self.updates_since.1 += report.low_updates + report.high_updates;
-        if report.changed_weights() {
+        if report.changed_weights() || rolled_back {
             let bundle = self.trainer.bundle()?;
             self.runtime
                 .block_on(self.channels.bundles.publish(&bundle))?;
@@ -568,6 +625,43 @@ impl<'a> Learner<'a> {
         // once answered) survives a resume from it, which does not ask for it again.
         self.evaluate()?;
         self.checkpoint_if_due()
+    }
+
+    /// A round with a NaN or infinite loss is dropped: the trainer goes back to the last good
+    /// learned state ([`RollbackGuard`]), the round's losses are not recorded and its weights
+    /// never leave the learner; the rollback is counted and logged. Past
+    /// `learner.max_non_finite_rounds` the actors are told to stop and the run ends with
+    /// [`LearnerError::NonFiniteLoss`]. Returns whether the round was rolled back.
+    fn guard_round(&mut self, report: &RoundReport) -> Result<bool, LearnerError> {
+        let Some((term, value)) = report.non_finite_loss() else {
+            self.rollback
+                .finite_round(|| self.trainer.learned_state())?;
+            return Ok(false);
+        };
+        let env_steps = self.trainer.env_steps();
+        let Some(good) = self.rollback.non_finite_round() else {
+            self.metrics.flush()?;
+            self.runtime
+                .block_on(self.channels.control.put(&Control::Stop))?;
+            return Err(LearnerError::NonFiniteLoss {
+                term,
+                value,
+                env_steps,
+                rounds: self.rollback.failures(),
+            });
+        };
+        self.trainer.roll_back(good)?;
+        tracing::warn!(
+            loss = term,
+            value,
+            env_steps,
+            in_a_row = self.rollback.failures(),
+            "a loss went non-finite: the round is dropped and the weights rolled back"
+        );
+        let rolled_back = self.rollback.rolled_back() as f64;
+        (self.metrics).scalar(keys::ROLLED_BACK_ROUNDS, env_steps, rolled_back)?;
+        self.metrics.flush()?;
+        Ok(true)
     }
 
     /// Writes the buffered metrics every [`METRICS_FLUSH_INTERVAL`], so that `metrics.csv` and
@@ -682,9 +776,18 @@ impl<'a> Learner<'a> {
         self.last_credit = Instant::now();
     }
 
-    /// Each actor's stats, as `actor/<id>/...` metrics.
+    /// Each joined actor's stats, as `actor/<id>/...` metrics; stats of an actor that has not
+    /// said hello (or was let go) are refused and counted as unannounced, like its chunks.
     fn record_actor_stats(&mut self) -> Result<(), LearnerError> {
         while let Some(stat) = self.channels.stats.try_recv()? {
+            if !self.actors.contains_key(&stat.actor_id) {
+                self.channels
+                    .node
+                    .rejections()
+                    .add(RejectReason::Unannounced);
+                tracing::warn!(actor = %stat.actor_id, "refused stats of an actor that has not joined");
+                continue;
+            }
             let step = self.trainer.env_steps();
             let actor = &stat.actor_id;
             let metrics = &mut self.metrics;
@@ -706,20 +809,15 @@ impl<'a> Learner<'a> {
     }
 
     /// Evaluation every `eval_every_steps` (section V-B), split over the live actors; recorded
-    /// when every asked actor has answered (or left), or after [`EVAL_TIMEOUT`].
+    /// when every asked actor has answered (or left), or after `learner.eval_timeout_seconds`
+    /// with the episodes that came. An actor that let an evaluation time out is not asked
+    /// again until a result of its arrives (or it restarts), unless no other actor is left.
     fn evaluate(&mut self) -> Result<(), LearnerError> {
         let learner = &self.config.learner;
         let step = self.trainer.env_steps();
-        // Only actors that have sent training data are asked (and awaited): a hello alone
-        // does not make an evaluator. The set is built only when an evaluation is due.
         let due = self.pending_eval.is_none() && step >= self.next_eval;
-        let evaluators: HashSet<String> = match due {
-            true => self
-                .actors
-                .iter()
-                .filter(|(_, a)| a.received_steps > 0)
-                .map(|(id, _)| id.clone())
-                .collect(),
+        let evaluators = match due {
+            true => evaluators(&self.actors),
             false => HashSet::new(),
         };
         if !evaluators.is_empty() {
@@ -747,6 +845,9 @@ impl<'a> Learner<'a> {
             }
         }
         while let Some(result) = self.channels.eval_results.try_recv()? {
+            if let Some(actor) = self.actors.get_mut(&result.actor_id) {
+                actor.evaluates = true;
+            }
             let pending = self.pending_eval.as_mut();
             // One answer per asked actor; anything else is not counted.
             if let Some(eval) = pending.filter(|e| e.id == result.request_id)
@@ -761,7 +862,19 @@ impl<'a> Learner<'a> {
             return Ok(());
         };
         let answered = eval.waiting.is_empty() && eval.episodes > 0;
-        let expired = eval.asked.elapsed() > EVAL_TIMEOUT;
+        let expired = eval.asked.elapsed().as_secs_f64() > learner.eval_timeout_seconds;
+        if expired {
+            for id in &eval.waiting {
+                tracing::warn!(
+                    actor = %id,
+                    evaluation = eval.id,
+                    "actor did not answer an evaluation in time; not asked again until it answers"
+                );
+                if let Some(actor) = self.actors.get_mut(id) {
+                    actor.evaluates = false;
+                }
+            }
+        }
         if answered || (expired && eval.episodes > 0) {
             let rate = f64::from(eval.successes) / f64::from(eval.episodes);
             let mean_return = eval.returns.iter().sum::<f32>() / eval.returns.len() as f32;
@@ -933,6 +1046,54 @@ fn record_round(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn departed_actors_are_forgotten_after_an_hour_and_beyond_the_cap_oldest_first() {
+        let start = Instant::now();
+        let at = |secs| start + Duration::from_secs(secs);
+        let mut departed: HashMap<String, ((), Instant)> = (0..DEPARTED_KEPT as u64 + 2)
+            .map(|i| (format!("a{i}"), ((), at(2 + i))))
+            .collect();
+        departed.insert("old".into(), ((), start));
+        prune_departed(&mut departed, at(DEPARTED_FOR.as_secs() + 1));
+        assert_eq!(departed.len(), DEPARTED_KEPT);
+        assert!(!departed.contains_key("old"), "gone for more than an hour");
+        assert!(!departed.contains_key("a0"), "the oldest beyond the cap");
+        assert!(!departed.contains_key("a1"));
+        assert!(departed.contains_key("a2"));
+    }
+
+    #[test]
+    fn an_actor_that_let_an_evaluation_time_out_is_asked_only_when_no_other_is_left() {
+        let actor = |received_steps, evaluates| KnownActor {
+            received_steps,
+            evaluates,
+            ..KnownActor::new(1)
+        };
+        let ids = |set: HashSet<String>| {
+            let mut ids: Vec<String> = set.into_iter().collect();
+            ids.sort();
+            ids
+        };
+        let mut actors = HashMap::from([
+            ("a0".to_string(), actor(500, true)),
+            ("ghost".to_string(), actor(500, false)),
+            ("new".to_string(), actor(0, true)),
+        ]);
+        assert_eq!(
+            ids(evaluators(&actors)),
+            ["a0"],
+            "a hello alone does not evaluate"
+        );
+        actors.remove("a0");
+        assert_eq!(
+            ids(evaluators(&actors)),
+            ["ghost"],
+            "the only one left with data"
+        );
+        actors.clear();
+        assert!(evaluators(&actors).is_empty());
+    }
 
     #[test]
     fn a_checkpoint_is_due_by_steps_or_by_minutes_once_the_run_has_moved() {

@@ -4,7 +4,8 @@
 //! On a terminal: one line on stderr, redrawn every second. Otherwise (CI, logs redirected to a
 //! file): a plain `progress` log line every [`PLAIN_INTERVAL`] instead.
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use indicatif::{HumanCount, ProgressBar, ProgressState, ProgressStyle};
@@ -16,6 +17,36 @@ const BAR_TEMPLATE: &str =
 const SPINNER_TEMPLATE: &str = "{spinner} {elapsed_precise} {human_pos} steps ({rate}) {msg}";
 /// How often the plain progress line is logged when stderr is not a terminal.
 pub const PLAIN_INTERVAL: Duration = Duration::from_secs(30);
+
+/// The bar on the terminal now, if any, for [`LogStderr`].
+static ON_SCREEN: Mutex<Option<ProgressBar>> = Mutex::new(None);
+
+/// Standard error for log lines, around the progress bar: a line written while this process
+/// has a bar on the terminal hides the bar, writes, and draws it again below, so no stale bar
+/// line is left above the log (`tracing_subscriber`'s `with_writer(|| LogStderr)`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LogStderr;
+
+impl Write for LogStderr {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let bar = ON_SCREEN.lock().ok().and_then(|bar| bar.clone());
+        match bar {
+            Some(bar) => bar.suspend(|| std::io::stderr().write(buf)),
+            None => std::io::stderr().write(buf),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stderr().flush()
+    }
+}
+
+/// Puts `bar` on [`ON_SCREEN`] (or takes it off, with `None`).
+fn show(bar: Option<&ProgressBar>) {
+    if let Ok(mut on_screen) = ON_SCREEN.lock() {
+        *on_screen = bar.cloned();
+    }
+}
 
 /// A progress bar (or a spinner when the run has no step limit).
 #[derive(Debug)]
@@ -53,6 +84,7 @@ impl Progress {
         if terminal {
             // Elapsed time and rate move between episodes too.
             bar.enable_steady_tick(Duration::from_secs(1));
+            show(Some(&bar));
         }
         let progress = Self {
             bar,
@@ -105,6 +137,9 @@ impl Progress {
 
     /// Removes the bar from the terminal, e.g. before the final summary is printed.
     pub fn finish(&self) {
+        if self.plain.is_none() {
+            show(None);
+        }
         self.bar.finish_and_clear();
     }
 

@@ -341,6 +341,39 @@ impl Trainer {
     }
 }
 
+/// What [`Trainer::roll_back`] returns to: the networks, targets, optimisers and update counts
+/// of every part that trains, serialised (the part of [`Trainer::state_files`] that an update
+/// round changes, without the replay, the episode store, the visit counts or the counters).
+#[derive(Debug, Clone)]
+pub struct LearnedState(Vec<(&'static str, Vec<u8>)>);
+
+impl Trainer {
+    /// The learned state as it is now ([`crate::rollback`]).
+    pub fn learned_state(&self) -> Result<LearnedState, AgentError> {
+        let files = match &self.agent {
+            Agent::TwoLevel(two) => two.learned_files()?,
+            Agent::Flat(flat) => flat.learned_files()?,
+        };
+        Ok(LearnedState(files))
+    }
+
+    /// Puts `state` back, keeping the data, the schedules and the counters, and bumps the
+    /// version: the weights go out again as a new bundle.
+    pub fn roll_back(&mut self, state: &LearnedState) -> Result<(), AgentError> {
+        let mut file = |name: &'static str| {
+            let found = state.0.iter().find(|(n, _)| *n == name);
+            found.map(|(_, bytes)| bytes.clone()).unwrap_or_default()
+        };
+        match &mut self.agent {
+            Agent::TwoLevel(two) => two.load_learned(&self.config, &mut file),
+            Agent::Flat(flat) => flat.load_learned(&mut file),
+        }
+        .map_err(|e| AgentError::CorruptState(e.to_string()))?;
+        self.version += 1;
+        Ok(())
+    }
+}
+
 /// Why [`Trainer::restore`] could not use a checkpoint's training state.
 #[derive(Debug, thiserror::Error)]
 #[error("{file}: {cause}")]
@@ -651,7 +684,8 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_round_on_extreme_data_reports_its_non_finite_loss() {
+    fn a_round_on_extreme_data_reports_its_non_finite_loss_and_rolls_back_to_the_weights_before_it()
+    {
         // What the learner's intake refuses (finite but extreme states) reaches a trainer that
         // is handed it directly: its losses overflow, and the report says which.
         let (config, shapes) = small_run();
@@ -664,10 +698,18 @@ pub(crate) mod tests {
             poisoned.ingest(&extreme).unwrap();
         }
         assert_eq!(sane.train_round().unwrap().non_finite_loss(), None);
+        let (before, good) = (poisoned.network_files().unwrap(), poisoned.learned_state());
         let report = poisoned.train_round().unwrap();
         assert!(report.low_updates > 0);
         let (term, value) = report.non_finite_loss().expect("a non-finite loss");
         assert!(!value.is_finite(), "{term} = {value}");
+        // The learner's rollback (crate::rollback): every network as before the round, the
+        // data kept, and a version of its own.
+        assert!(poisoned.network_files().unwrap() != before);
+        poisoned.roll_back(&good.unwrap()).unwrap();
+        assert!(poisoned.network_files().unwrap() == before);
+        assert_eq!(poisoned.version(), 2);
+        assert_eq!(poisoned.env_steps(), sane.env_steps());
     }
 
     #[test]

@@ -87,11 +87,12 @@ fn config() -> (Config, Shapes) {
 }
 
 /// Every round's `losses/...` and `diagnostics/...`, in the order the trainer reports them,
-/// and the CRC-32 of the checkpoint's `learner.state` at the end (its counters, schedule, RNGs
-/// and visit counts: the file's layout must not move either).
+/// and the CRC-32 of the checkpoint's `learner.state` at the end (its counters, schedule, RNGs,
+/// visit counts and, from checkpoint format 3, the episode statistics of the round in progress:
+/// the file's layout must not move either).
 #[test]
 fn a_seeded_csr_run_computes_the_pinned_losses() {
-    let pinned_learner_state_crc: u32 = 1_792_987_878;
+    let pinned_learner_state_crc: u32 = 812_695_228;
     let pinned: &[(&str, f32)] = &[
         ("low_critic_loss", 6.13398),
         ("low_actor_loss", 0.50695354),

@@ -554,7 +554,18 @@ impl WireMessage for ActorStats {
     }
 
     fn validate(&self, _shapes: &Shapes) -> Result<(), ProtocolError> {
-        crate::keys::validate_id("actor id", &self.actor_id)
+        crate::keys::validate_id("actor id", &self.actor_id)?;
+        let rates = [
+            ("steps_per_second", f64::from(self.steps_per_second)),
+            ("throttled_seconds", self.throttled_seconds),
+        ];
+        match rates.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            Some((field, value)) => Err(invalid::<Self>(
+                field,
+                format!("{value} is not a finite number >= 0"),
+            )),
+            None => Ok(()),
+        }
     }
 }
 

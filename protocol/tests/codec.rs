@@ -20,6 +20,19 @@ fn hello(shapes: &Shapes) -> Hello {
     }
 }
 
+fn stats() -> ActorStats {
+    ActorStats {
+        actor_id: "actor-0".into(),
+        env_steps: 12_000,
+        episodes: 24,
+        steps_per_second: 2500.5,
+        policy_version: 23,
+        version_lag: 1,
+        throttled_seconds: 0.25,
+        rejected_messages: 0,
+    }
+}
+
 fn round_trip<M: WireMessage + PartialEq + std::fmt::Debug>(message: M) {
     let codec = Codec::default();
     let bytes = codec.encode(&message).unwrap();
@@ -34,16 +47,7 @@ fn every_message_type_round_trips() {
     round_trip(hello(&shapes));
     round_trip(sample_chunk(&shapes, 37));
     round_trip(sample_bundle(&shapes));
-    round_trip(ActorStats {
-        actor_id: "actor-0".into(),
-        env_steps: 12_000,
-        episodes: 24,
-        steps_per_second: 2500.5,
-        policy_version: 23,
-        version_lag: 1,
-        throttled_seconds: 0.25,
-        rejected_messages: 0,
-    });
+    round_trip(stats());
     round_trip(Credit {
         actor_id: "actor-0".into(),
         instance: 99,
@@ -307,6 +311,31 @@ fn chunk_validation_catches_non_finite_values() {
     assert!(err.to_string().contains("index 100 is not finite"), "{err}");
     let err = chunk_error(|c| c.rewards[3] = f32::INFINITY);
     assert_eq!(invalid_field(&err), "rewards");
+}
+
+#[test]
+fn stats_with_a_negative_or_non_finite_rate_are_refused_naming_the_field() {
+    let shapes = antmaze_shapes();
+    let field = |stats: ActorStats| match stats.validate(&shapes).unwrap_err() {
+        ProtocolError::Invalid {
+            kind: MessageKind::ActorStats,
+            field,
+            ..
+        } => field,
+        other => panic!("expected an invalid ActorStats, got {other}"),
+    };
+    let throttled = |throttled_seconds| ActorStats {
+        throttled_seconds,
+        ..stats()
+    };
+    assert_eq!(field(throttled(-5.0)), "throttled_seconds");
+    assert_eq!(field(throttled(f64::INFINITY)), "throttled_seconds");
+    let rate = ActorStats {
+        steps_per_second: f32::NAN,
+        ..stats()
+    };
+    assert_eq!(field(rate), "steps_per_second");
+    stats().validate(&shapes).unwrap();
 }
 
 #[test]

@@ -51,9 +51,30 @@ pub struct LearnerBenchArgs {
     /// Python interpreter with torch for the reference number.
     #[arg(long, default_value = "python3")]
     python: PathBuf,
-    /// The PyTorch reference script.
-    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/td3_update_torch.py"))]
-    torch_script: PathBuf,
+    /// The PyTorch reference script [default: `shared/bench/td3_update_torch.py` in the first
+    /// folder above the working directory, or above the binary, that has it].
+    #[arg(long)]
+    torch_script: Option<PathBuf>,
+}
+
+/// Where the PyTorch reference script lives relative to a checkout (beside the repository).
+const TORCH_SCRIPT: &str = "shared/bench/td3_update_torch.py";
+
+/// [`TORCH_SCRIPT`] in the first folder above the working directory, then above the binary,
+/// that holds it.
+fn find_torch_script() -> Option<PathBuf> {
+    let cwd = std::env::current_dir().ok();
+    let exe = std::env::current_exe().ok();
+    [cwd, exe]
+        .into_iter()
+        .flatten()
+        .flat_map(|start| {
+            start
+                .ancestors()
+                .map(|folder| folder.join(TORCH_SCRIPT))
+                .collect::<Vec<_>>()
+        })
+        .find(|path| path.is_file())
 }
 
 /// The benchmark's TD3 observation is an ant state plus a 2-d subgoal; the representation
@@ -224,15 +245,24 @@ fn torch_updates_per_sec(args: &LearnerBenchArgs) -> Result<Option<f64>, CliErro
     if !has_torch {
         return Ok(None);
     }
+    let script = match &args.torch_script {
+        Some(script) => script.clone(),
+        None => find_torch_script().ok_or_else(|| {
+            CliError::Usage(anyhow!(
+                "--torch-script: no {TORCH_SCRIPT} above the working directory or the binary; \
+                 name the PyTorch reference script"
+            ))
+        })?,
+    };
     let out = Command::new(&args.python)
-        .arg(&args.torch_script)
+        .arg(&script)
         .args(["--threads", "1", "--batch", &args.batch.to_string()])
         .output()
-        .with_context(|| format!("cannot run {}", args.torch_script.display()))?;
+        .with_context(|| format!("cannot run {}", script.display()))?;
     if !out.status.success() {
         return Err(CliError::Runtime(anyhow!(
             "{} failed: {}",
-            args.torch_script.display(),
+            script.display(),
             String::from_utf8_lossy(&out.stderr)
         )));
     }

@@ -246,9 +246,9 @@ fn peak_rss_kb(pid: u32) -> Option<u64> {
 
 /// The last value of `key` in a run folder's `metrics.csv`.
 fn last_metric(run_dir: &std::path::Path, key: &str) -> Option<f64> {
-    let text = std::fs::read_to_string(run_dir.join("metrics.csv")).ok()?;
-    text.lines()
+    let rows = csr_learner::metrics::read_rows(&run_dir.join("metrics.csv")).ok()?;
+    rows.into_iter()
         .rev()
-        .filter(|line| line.split(',').nth(2) == Some(key))
-        .find_map(|line| line.split(',').nth(3)?.parse().ok())
+        .find(|row| row.key == key)
+        .map(|row| row.value)
 }

@@ -52,6 +52,7 @@ const PANEL: u32 = 420;
 /// Runs `csr plot subgoals`.
 pub fn subgoals(args: &SubgoalsArgs) -> Result<(), CliError> {
     let usage = CliError::Usage;
+    super::check_png_output("--out", &args.out)?;
     super::register_font(&args.font)?;
     let folders = panel_folders(&args.runs, &args.checkpoints).map_err(usage)?;
     let first = checkpoint::load_config(&folders[0]).map_err(|e| usage(e.into()))?;

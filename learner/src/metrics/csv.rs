@@ -5,7 +5,7 @@ use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
 /// Header line of the file.
-const HEADER: &str = "env_step,wall_seconds,key,value";
+pub(super) const HEADER: &str = "env_step,wall_seconds,key,value";
 
 /// Appends rows to a `metrics.csv`, writing the header only when the file is new or empty (so a
 /// resumed run keeps appending to the same file).
@@ -34,7 +34,7 @@ impl CsvWriter {
         key: &str,
         value: f64,
     ) -> io::Result<()> {
-        writeln!(self.out, "{env_step},{wall_seconds:.3},{key},{value}")
+        write_row(&mut self.out, env_step, wall_seconds, key, value)
     }
 
     /// Writes the buffered rows to the file.
@@ -44,42 +44,42 @@ impl CsvWriter {
 }
 
 /// Drops the rows of the CSV at `path` whose step is past `env_step` (a missing file is an
-/// empty one), by writing the rows kept to a temporary file and renaming it over the old one.
-/// Returns the largest `wall_seconds` kept (0 when none).
+/// empty one, a torn last line is dropped too), by writing the rows kept to a temporary file
+/// and renaming it over the old one. Returns the largest `wall_seconds` kept (0 when none).
 pub(super) fn truncate_after(path: &Path, env_step: u64) -> io::Result<f64> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(text) => text,
+    let rows = match super::rows::read_rows(path) {
+        Ok(rows) => rows,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(0.0),
         Err(e) => return Err(e),
     };
-    let mut kept = String::with_capacity(text.len());
-    let mut wall = 0.0f64;
-    for line in text.lines() {
-        let mut fields = line.split(',');
-        let (Some(step), Some(seconds)) = (fields.next(), fields.next()) else {
-            continue;
-        };
-        if line == HEADER {
-            kept.push_str(line);
-            kept.push('\n');
-            continue;
-        }
-        let (Ok(step), Ok(seconds)) = (step.parse::<u64>(), seconds.parse::<f64>()) else {
-            // A torn last line of a killed run.
-            continue;
-        };
-        if step <= env_step {
-            wall = wall.max(seconds);
-            kept.push_str(line);
-            kept.push('\n');
-        }
-    }
     let partial = path.with_extension("csv.partial");
-    let mut file = File::create(&partial)?;
-    file.write_all(kept.as_bytes())?;
-    file.sync_all()?;
+    let mut out = BufWriter::new(File::create(&partial)?);
+    writeln!(out, "{HEADER}")?;
+    let mut wall = 0.0f64;
+    for row in rows.iter().filter(|row| row.env_step <= env_step) {
+        wall = wall.max(row.wall_seconds);
+        write_row(
+            &mut out,
+            row.env_step,
+            row.wall_seconds,
+            &row.key,
+            row.value,
+        )?;
+    }
+    out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
     std::fs::rename(&partial, path)?;
     Ok(wall)
+}
+
+/// One row as the file holds it.
+fn write_row(
+    out: &mut impl Write,
+    env_step: u64,
+    wall_seconds: f64,
+    key: &str,
+    value: f64,
+) -> io::Result<()> {
+    writeln!(out, "{env_step},{wall_seconds:.3},{key},{value}")
 }
 
 #[cfg(test)]

@@ -39,6 +39,9 @@ pub const CHECKPOINT_MEGABYTES: &str = "learner/checkpoint_megabytes";
 pub const CHECKPOINT_SECONDS: &str = "learner/checkpoint_seconds";
 /// `learner/checkpoint_serialise_seconds`.
 pub const CHECKPOINT_SERIALISE_SECONDS: &str = "learner/checkpoint_serialise_seconds";
+/// Update rounds with a NaN or infinite loss, rolled back to the last good learned state
+/// (`learner/src/rollback.rs`), counted over the run (this process).
+pub const ROLLED_BACK_ROUNDS: &str = "learner/rolled_back_rounds";
 /// `replay/low_size`.
 pub const REPLAY_LOW_SIZE: &str = "replay/low_size";
 /// `replay/high_size`.

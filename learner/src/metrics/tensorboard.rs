@@ -14,7 +14,6 @@
 //! then has `SessionLog session_log = 7` with `status = START (1)` at the step it resumes
 //! from: TensorBoard drops the events of earlier files past that step.
 
-use super::crc32c::masked_crc32c;
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -173,6 +172,13 @@ impl EventWriter {
     }
 }
 
+/// The masked CRC-32C of TFRecord framing: `((crc >> 15) | (crc << 17)) + 0xa282ead8`.
+fn masked_crc32c(data: &[u8]) -> u32 {
+    crc32c::crc32c(data)
+        .rotate_right(15)
+        .wrapping_add(0xa282_ead8)
+}
+
 /// A minimal reader of the files [`EventWriter`] writes, to prove they decode as TensorBoard
 /// expects.
 #[cfg(test)]
@@ -300,6 +306,13 @@ pub(super) mod reader {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_mask_matches_its_definition() {
+        // CRC-32C("123456789") = 0xe3069283; ((c >> 15) | (c << 17)) + 0xa282ead8 by hand.
+        assert_eq!(crc32c::crc32c(b"123456789"), 0xe306_9283);
+        assert_eq!(super::masked_crc32c(b"123456789"), 0xc78a_b0e5);
+    }
+
     use super::reader::read_events;
     use super::*;
 

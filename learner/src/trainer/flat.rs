@@ -122,6 +122,21 @@ impl FlatLearner {
         ])
     }
 
+    /// SAC's networks, targets, temperature and optimisers: what a round changes besides the
+    /// data (what [`FlatLearner::load_learned`] puts back).
+    pub(super) fn learned_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        Ok(vec![(state_files::SAC, self.sac.state_bytes()?)])
+    }
+
+    /// Loads what [`FlatLearner::learned_files`] wrote.
+    pub(super) fn load_learned(
+        &mut self,
+        file: &mut impl FnMut(&'static str) -> Vec<u8>,
+    ) -> Result<(), RestoreError> {
+        let sac = state_files::SAC;
+        (self.sac.load_state_bytes(&file(sac))).map_err(|cause| RestoreError { file: sac, cause })
+    }
+
     /// Loads what [`FlatLearner::state_files`] wrote; returns the trainer's counters.
     pub(super) fn load_state(
         &mut self,
@@ -129,7 +144,7 @@ impl FlatLearner {
     ) -> Result<Counters, RestoreError> {
         let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
         use state_files::*;
-        self.sac.load_state_bytes(&file(SAC)).map_err(at(SAC))?;
+        self.load_learned(file)?;
         self.replay = ReplayBuffer::from_bytes(&file(FLAT_REPLAY), &self.replay.spec().clone())
             .map_err(|e| at(FLAT_REPLAY)(AgentError::CorruptState(e.to_string())))?;
         let saved: FlatState =

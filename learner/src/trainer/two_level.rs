@@ -26,7 +26,7 @@ use super::subgoal_learner::{SubgoalLearner, SubgoalWork};
 use super::{Counters, HighLevelSchedule, Progress, RestoreError, RoundReport, state_files};
 use crate::LearnerError;
 use crate::assembly::Episode;
-use crate::diagnostics::{GRID_POINTS_PER_CELL, MazeProbe, SubgoalStats, distance_left};
+use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats, distance_left};
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
@@ -337,8 +337,31 @@ impl TwoLevel {
         Ok(learner_only)
     }
 
+    /// The networks, targets, optimisers and update counts of both levels, the representation
+    /// and RND, and HRAC's adjacency network or HLPS's GP: what a round changes besides the
+    /// data, and what [`TwoLevel::load_learned`] puts back (a round with a non-finite loss is
+    /// rolled back to them).
+    pub(super) fn learned_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        let mut files = vec![
+            (state_files::LOW_TD3, self.low.td3.state_bytes()?),
+            (state_files::HIGH_TD3, self.subgoals.td3.state_bytes()?),
+            (
+                state_files::REPRESENTATION,
+                self.subgoals.representation.state_bytes()?,
+            ),
+            (state_files::RND, self.subgoals.rnd.state_bytes()?),
+        ];
+        if let Some(adjacency) = &self.subgoals.adjacency {
+            files.push((state_files::ADJACENCY, adjacency.state_bytes()?));
+        }
+        if let Some(gp) = &self.subgoals.gp {
+            files.push((state_files::SUBGOAL_GP, gp.state_bytes()?));
+        }
+        Ok(files)
+    }
+
     /// Both levels' share of [`super::Trainer::state_files`], with the trainer's `counters`
-    /// in [`state_files::LEARNER`].
+    /// in [`state_files::LEARNER`]: [`TwoLevel::learned_files`], the data and the schedules.
     pub(super) fn state_files(
         &self,
         counters: Counters,
@@ -349,15 +372,13 @@ impl TwoLevel {
             rng: RngState::of(&self.subgoals.rng),
             low_rng: RngState::of(&self.low.rng),
             counts: self.subgoals.counts.snapshot(),
+            subgoal_stats: self.subgoals.subgoal_stats.clone(),
+            goal_tally: self.subgoals.maze_probe.as_ref().map(|p| p.tally().clone()),
         })?;
-        let mut files = vec![
-            (state_files::LOW_TD3, self.low.td3.state_bytes()?),
-            (state_files::HIGH_TD3, self.subgoals.td3.state_bytes()?),
-            (
-                state_files::REPRESENTATION,
-                self.subgoals.representation.state_bytes()?,
-            ),
-            (state_files::RND, self.subgoals.rnd.state_bytes()?),
+        let mut files = self.learned_files()?;
+        // The method's own file goes last (`state_files::of`).
+        let own = files.split_off(4);
+        files.extend([
             (state_files::LOW_REPLAY, self.low.replay.to_bytes()),
             (state_files::HIGH_REPLAY, self.subgoals.replay.to_bytes()),
             (
@@ -365,31 +386,22 @@ impl TwoLevel {
                 self.subgoals.store.state_bytes()?,
             ),
             (state_files::LEARNER, learner),
-        ];
-        if let Some(adjacency) = &self.subgoals.adjacency {
-            files.push((state_files::ADJACENCY, adjacency.state_bytes()?));
-        }
+        ]);
+        files.extend(own);
         if let Some(active) = &self.subgoals.active {
             files.push((state_files::ACTIVE_EXPLORATION, active.state_bytes()?));
-        }
-        if let Some(gp) = &self.subgoals.gp {
-            files.push((state_files::SUBGOAL_GP, gp.state_bytes()?));
         }
         Ok(files)
     }
 
-    /// Loads what [`TwoLevel::state_files`] wrote; returns the trainer's counters.
-    pub(super) fn load_state(
+    /// Loads what [`TwoLevel::learned_files`] wrote, and hands each side what it keeps of the
+    /// other (the low level's subgoal encoder, the correction's copy of the low policy).
+    pub(super) fn load_learned(
         &mut self,
         config: &Config,
-        shapes: &Shapes,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
-    ) -> Result<Counters, RestoreError> {
+    ) -> Result<(), RestoreError> {
         let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
-        let replay = |bytes: Vec<u8>, spec: &ReplaySpec| {
-            ReplayBuffer::from_bytes(&bytes, spec)
-                .map_err(|e| AgentError::CorruptState(e.to_string()))
-        };
         use state_files::*;
         self.low
             .td3
@@ -412,6 +424,31 @@ impl TwoLevel {
                 .load_state_bytes(&file(ADJACENCY))
                 .map_err(at(ADJACENCY))?;
         }
+        if let Some(gp) = &mut self.subgoals.gp {
+            *gp = GpTrainer::from_state_bytes(&config.hlps, &file(SUBGOAL_GP))
+                .map_err(at(SUBGOAL_GP))?;
+        }
+        self.low.subgoals = self.subgoals.subgoal_encoder();
+        if let Some((_, low_policy)) = &mut self.subgoals.correction {
+            *low_policy = low_policy_copy(&self.low.td3).map_err(at(LOW_TD3))?;
+        }
+        Ok(())
+    }
+
+    /// Loads what [`TwoLevel::state_files`] wrote; returns the trainer's counters.
+    pub(super) fn load_state(
+        &mut self,
+        config: &Config,
+        shapes: &Shapes,
+        file: &mut impl FnMut(&'static str) -> Vec<u8>,
+    ) -> Result<Counters, RestoreError> {
+        let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
+        let replay = |bytes: Vec<u8>, spec: &ReplaySpec| {
+            ReplayBuffer::from_bytes(&bytes, spec)
+                .map_err(|e| AgentError::CorruptState(e.to_string()))
+        };
+        use state_files::*;
+        self.load_learned(config, file)?;
         if let Some(active) = &mut self.subgoals.active {
             *active = ActiveExploration::from_state_bytes(
                 &file(ACTIVE_EXPLORATION),
@@ -420,10 +457,6 @@ impl TwoLevel {
                 config.hess.success_window_episodes,
             )
             .map_err(at(ACTIVE_EXPLORATION))?;
-        }
-        if let Some(gp) = &mut self.subgoals.gp {
-            *gp = GpTrainer::from_state_bytes(&config.hlps, &file(SUBGOAL_GP))
-                .map_err(at(SUBGOAL_GP))?;
         }
         self.low.replay =
             replay(file(LOW_REPLAY), &self.low.replay.spec().clone()).map_err(at(LOW_REPLAY))?;
@@ -451,10 +484,9 @@ impl TwoLevel {
         self.low.rng = saved.low_rng.restore();
         self.subgoals.counts = VisitCounts::new(dim, cell_size);
         self.subgoals.counts.merge(&saved.counts);
-        // What each side keeps of the other, as at the end of the saved round.
-        self.low.subgoals = self.subgoals.subgoal_encoder();
-        if let Some((_, low_policy)) = &mut self.subgoals.correction {
-            *low_policy = low_policy_copy(&self.low.td3).map_err(at(LOW_TD3))?;
+        self.subgoals.subgoal_stats = saved.subgoal_stats;
+        if let (Some(probe), Some(tally)) = (&mut self.subgoals.maze_probe, saved.goal_tally) {
+            probe.restore_tally(tally);
         }
         Ok(saved.counters)
     }
@@ -508,6 +540,11 @@ struct LearnerState {
     low_rng: RngState,
     /// Sorted by cell, so equal counts give equal bytes.
     counts: CountSnapshot,
+    /// The episode statistics since the last representation round, which its diagnostics
+    /// report: without them a resumed run's first round would report only the episodes after
+    /// the stop (checkpoint format 3).
+    subgoal_stats: SubgoalStats,
+    goal_tally: Option<GoalTally>,
 }
 
 /// HESS's potential: charges each exploring decision of `episode` (one with a candidate) the
