@@ -513,6 +513,12 @@ impl BundleServer {
     pub fn try_hello(&mut self) -> Option<Hello> {
         self.hellos.try_recv().ok()
     }
+
+    /// The next valid [`Hello`], waiting for one; `None` once the queryable is gone.
+    /// Cancel-safe: a hello is never lost by dropping the future (`tokio::select!`).
+    pub async fn hello(&mut self) -> Option<Hello> {
+        self.hellos.recv().await
+    }
 }
 
 /// Whether a reply error is the one zenoh itself delivers when a query's timeout passes (its
