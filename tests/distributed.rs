@@ -826,6 +826,12 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
             .put(format!("csr/{run_id}/episodes/a,b"), bytes)
             .await
             .unwrap();
+        // 7. A late chunk of an instance the learner no longer holds (sent before a rejoin).
+        let stale = csr_protocol::EpisodeChunk {
+            instance: 99,
+            ..episode("tester", 6)
+        };
+        mine.put(&stale).await.unwrap();
         // A good episode after all that: the learner takes it and records its counters.
         mine.put(&episode("tester", 7)).await.unwrap();
     });
@@ -834,11 +840,11 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
     wait_for(
         "the refusals to be counted",
         Duration::from_secs(30),
-        || intake_counters(run_dir) == (11.0, (2 * STEPS) as f64),
+        || intake_counters(run_dir) == (12.0, (2 * STEPS) as f64),
     );
     let (rejected, low_size) = intake_counters(run_dir);
     assert_eq!(low_size, (2 * STEPS) as f64, "only the two good episodes");
-    assert_eq!(rejected, 11.0, "log:\n{}", log_text(log));
+    assert_eq!(rejected, 12.0, "log:\n{}", log_text(log));
     let rows = metrics(run_dir);
     let forged_keys = rows
         .iter()
@@ -863,6 +869,7 @@ fn the_learner_refuses_spoofed_repeated_and_impossible_chunks_and_trains_on() {
         "subgoals holds -3e38",
         "steps 0..100000 reach past the task's 500 steps",
         "Unannounced",
+        "StaleInstance",
     ] {
         assert!(
             text.contains(expected),
@@ -1057,6 +1064,7 @@ fn with_the_rate_limiter_off_credit_stays_two_episodes_ahead_of_what_was_receive
         mine.wait_matched(Duration::from_secs(10)).await.unwrap();
         let episode = EpisodeChunk {
             actor_id: "tester".into(),
+            instance: hello.instance,
             ..sample_chunk(&shapes, STEPS)
         };
         mine.put(&episode).await.unwrap();

@@ -333,6 +333,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
         let mut rng = StdRng::seed_from_u64(seed);
         let label = EpisodeLabel {
             actor_id: id.clone(),
+            instance: hello.instance,
             episode_id: counters.episodes,
             seed,
         };
@@ -603,6 +604,8 @@ pub fn evaluate(
         };
         let label = EpisodeLabel {
             actor_id: actor_id.to_string(),
+            // Evaluation episodes go to no learner's intake (their result does).
+            instance: 0,
             episode_id: u64::from(k),
             seed: request
                 .id

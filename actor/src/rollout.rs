@@ -50,6 +50,8 @@ pub struct Outcome {
 pub struct EpisodeLabel {
     /// The actor running it.
     pub actor_id: String,
+    /// The actor's instance ([`csr_protocol::Hello::instance`]) when it began.
+    pub instance: u64,
     /// Per-actor episode counter.
     pub episode_id: u64,
     /// Seed of the environment reset.
@@ -118,6 +120,7 @@ impl ChunkBuffer {
         let steps = self.rewards.len() as u32;
         let chunk = EpisodeChunk {
             actor_id: self.label.actor_id.clone(),
+            instance: self.label.instance,
             episode_id: self.label.episode_id,
             chunk_index: self.next_index,
             last,

@@ -95,6 +95,7 @@ fn run(config: &Config, bundle: &Bundle, mode: Mode, seed: u64) -> (Vec<EpisodeC
     let mut chunks = Vec::new();
     let label = EpisodeLabel {
         actor_id: "actor-t".into(),
+        instance: 3,
         episode_id: 0,
         seed,
     };

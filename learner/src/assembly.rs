@@ -123,6 +123,7 @@ mod tests {
             .collect();
         EpisodeChunk {
             actor_id: "a".into(),
+            instance: 1,
             episode_id,
             chunk_index: index,
             last,

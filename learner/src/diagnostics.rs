@@ -319,6 +319,7 @@ mod tests {
         };
         let episode = Episode {
             actor_id: "a".into(),
+            instance: 1,
             episode_id: 0,
             chunk_index: 0,
             last: true,

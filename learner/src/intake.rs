@@ -152,6 +152,7 @@ mod tests {
     fn chunk() -> EpisodeChunk {
         EpisodeChunk {
             actor_id: "a".into(),
+            instance: 1,
             episode_id: 0,
             chunk_index: 0,
             last: false,

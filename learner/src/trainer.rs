@@ -566,6 +566,7 @@ pub(crate) mod tests {
             .collect();
         Episode {
             actor_id: "test".into(),
+            instance: 1,
             episode_id: id,
             chunk_index: 0,
             last: true,

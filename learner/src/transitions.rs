@@ -205,6 +205,7 @@ mod tests {
         };
         Episode {
             actor_id: "a".into(),
+            instance: 1,
             episode_id: 0,
             chunk_index: 0,
             last: true,

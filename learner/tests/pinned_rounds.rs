@@ -44,6 +44,7 @@ fn episode(id: u64) -> Episode {
     rewards[STEPS - 1] = if success { 1.0 } else { 0.0 };
     Episode {
         actor_id: "pin".into(),
+        instance: 1,
         episode_id: id,
         chunk_index: 0,
         last: true,

@@ -252,13 +252,14 @@ async fn broadcast_bundles(
 }
 
 /// A valid chunk of `steps` steps with plausible values and a high-level decision every 10
-/// steps (also a fixture for tests).
+/// steps, of actor instance 1 (also a fixture for tests).
 pub fn sample_chunk(shapes: &Shapes, steps: usize) -> EpisodeChunk {
     let wave = |len: usize, scale: f32| -> Vec<f32> {
         (0..len).map(|i| (i as f32 * 0.37).sin() * scale).collect()
     };
     EpisodeChunk {
         actor_id: "actor-0".into(),
+        instance: 1,
         episode_id: 0,
         chunk_index: 0,
         last: true,

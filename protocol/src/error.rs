@@ -212,11 +212,14 @@ pub enum RejectReason {
     /// A chunk past what its actor instance was granted: its credit and the one episode it
     /// may finish after it (an actor checks its credit before each episode).
     BeyondCredit,
+    /// A chunk of an actor instance the learner no longer holds: sent before the actor joined
+    /// again (a restart, or a new session) and arrived after its new hello.
+    StaleInstance,
 }
 
 impl RejectReason {
     /// All reasons, in counter order.
-    pub const ALL: [RejectReason; 13] = [
+    pub const ALL: [RejectReason; 14] = [
         RejectReason::BadMagic,
         RejectReason::WrongVersion,
         RejectReason::WrongKind,
@@ -230,6 +233,7 @@ impl RejectReason {
         RejectReason::Duplicate,
         RejectReason::Implausible,
         RejectReason::BeyondCredit,
+        RejectReason::StaleInstance,
     ];
 }
 

@@ -71,4 +71,4 @@ pub use transport::{
 };
 
 /// Version of the wire protocol; bump it on any change to the header or a message type.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;

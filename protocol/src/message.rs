@@ -198,6 +198,10 @@ pub struct HighLevelDecision {
 pub struct EpisodeChunk {
     /// The sending actor.
     pub actor_id: String,
+    /// The [`Hello::instance`] the actor had when the episode began: the learner takes chunks
+    /// of the instance it holds for the actor and refuses those of one it no longer holds
+    /// (late chunks of a session the actor has left), so they are never counted to the next.
+    pub instance: u64,
     /// Per-actor episode counter, from 0.
     pub episode_id: u64,
     /// Position of this chunk in the episode, from 0.

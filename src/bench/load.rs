@@ -204,6 +204,7 @@ async fn synthetic_actor(
     let steps = 500;
     let mut episode = csr_protocol::bench::sample_chunk(&info.shapes, steps);
     episode.actor_id = id;
+    episode.instance = hello.instance;
     episode.high_level = (0..steps)
         .step_by(config.hierarchy.subgoal_interval)
         .map(|t| HighLevelDecision {

@@ -399,6 +399,15 @@ impl<'a> Runner<'a> {
                 detail: "no hello from this actor (or it left)".into(),
             });
         };
+        if chunk.instance != actor.instance {
+            return Err(Refusal {
+                reason: RejectReason::StaleInstance,
+                detail: format!(
+                    "instance {} of the actor; the learner holds instance {}",
+                    chunk.instance, actor.instance
+                ),
+            });
+        }
         self.limits.check(chunk).map_err(|detail| Refusal {
             reason: RejectReason::Implausible,
             detail,
