@@ -168,36 +168,22 @@ impl VisitCounts {
     /// candidate when `distance` exceeds half a cell diagonal; if no centre is that close, the
     /// cell containing `z` is used.
     ///
+    /// With `frontier`, only cells that are visited or next to a visited one are candidates
+    /// (`exploration.count_candidates = "frontier"`), all of them where there is none.
+    ///
     /// The candidate scan visits `(2 * d_g / cell_size + 2)^dim` cells: 484 for the paper's
-    /// 2-d space, `d_g = 10`, cells of 1.
+    /// 2-d space, `d_g = 10`, cells of 1 (times 3^dim count lookups with `frontier`).
     pub fn select_subgoal(
         &self,
         z: &[f32],
         distance: f32,
         extension: f32,
+        frontier: bool,
         rng: &mut impl Rng,
     ) -> CountSubgoal {
-        let lower = self.cell_of(&z.iter().map(|x| x - distance).collect::<Vec<_>>());
-        let upper = self.cell_of(&z.iter().map(|x| x + distance).collect::<Vec<_>>());
-        let mut best: Vec<Cell> = Vec::new();
-        let mut best_count = f32::INFINITY;
-        let mut cell = lower.clone();
-        loop {
-            let centre = self.centre(&cell);
-            let d2: f32 = centre.iter().zip(z).map(|(c, x)| (c - x) * (c - x)).sum();
-            if d2 < distance * distance {
-                let n = self.count_cell(&cell);
-                if n < best_count {
-                    best_count = n;
-                    best.clear();
-                }
-                if n == best_count {
-                    best.push(cell.clone());
-                }
-            }
-            if !advance(&mut cell, &lower, &upper) {
-                break;
-            }
+        let mut best = self.least_visited(z, distance, frontier);
+        if best.is_empty() && frontier {
+            best = self.least_visited(z, distance, false);
         }
         let chosen = if best.is_empty() {
             self.cell_of(z)
@@ -216,6 +202,49 @@ impl VisitCounts {
             cell: chosen,
             target,
             offset,
+        }
+    }
+
+    /// The least-visited cells whose centre lies strictly within `distance` of `z` (with
+    /// `frontier`, among those visited or next to a visited cell).
+    fn least_visited(&self, z: &[f32], distance: f32, frontier: bool) -> Vec<Cell> {
+        let lower = self.cell_of(&z.iter().map(|x| x - distance).collect::<Vec<_>>());
+        let upper = self.cell_of(&z.iter().map(|x| x + distance).collect::<Vec<_>>());
+        let mut best: Vec<Cell> = Vec::new();
+        let mut best_count = f32::INFINITY;
+        let mut cell = lower.clone();
+        loop {
+            let centre = self.centre(&cell);
+            let d2: f32 = centre.iter().zip(z).map(|(c, x)| (c - x) * (c - x)).sum();
+            if d2 < distance * distance && (!frontier || self.borders_visited(&cell)) {
+                let n = self.count_cell(&cell);
+                if n < best_count {
+                    best_count = n;
+                    best.clear();
+                }
+                if n == best_count {
+                    best.push(cell.clone());
+                }
+            }
+            if !advance(&mut cell, &lower, &upper) {
+                break;
+            }
+        }
+        best
+    }
+
+    /// Whether `cell` or one of its 3^dim - 1 neighbours has a count above 0.
+    fn borders_visited(&self, cell: &[i32]) -> bool {
+        let lower: Cell = cell.iter().map(|c| c - 1).collect();
+        let upper: Cell = cell.iter().map(|c| c + 1).collect();
+        let mut near = lower.clone();
+        loop {
+            if self.count_cell(&near) > 0.0 {
+                return true;
+            }
+            if !advance(&mut near, &lower, &upper) {
+                return false;
+            }
         }
     }
 

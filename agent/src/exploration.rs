@@ -12,7 +12,7 @@
 //! What each rule needs from the learner comes in the bundle; [`for_method`] builds the run's
 //! rule from it, the one place that maps a config to its rule.
 
-use csr_config::{Config, CountBound};
+use csr_config::{Config, CountBound, CountCandidates};
 use rand::rngs::StdRng;
 
 use crate::active_exploration;
@@ -55,6 +55,7 @@ pub fn for_method(
             probability: exploration.count_probability,
             distance: exploration.count_distance,
             extension: exploration.count_extension,
+            frontier: exploration.count_candidates == CountCandidates::Frontier,
             scale_into: (exploration.count_bound == CountBound::Scale)
                 .then_some(config.hierarchy.subgoal_range),
         })
@@ -75,6 +76,8 @@ pub struct CountExploration {
     probability: f32,
     distance: f32,
     extension: f32,
+    /// `count_candidates = "frontier"`: only visited cells and their neighbours.
+    frontier: bool,
     /// `count_bound = "scale"`: the box the offset is scaled into.
     scale_into: Option<f32>,
 }
@@ -87,7 +90,7 @@ impl Exploration for CountExploration {
     fn propose(&self, z: &[f32], rng: &mut StdRng) -> Option<Exploring> {
         let mut offset = self
             .counts
-            .select_subgoal(z, self.distance, self.extension, rng)
+            .select_subgoal(z, self.distance, self.extension, self.frontier, rng)
             .offset;
         if let Some(range) = self.scale_into {
             scale_into_box(&mut offset, range);

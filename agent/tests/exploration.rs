@@ -90,7 +90,7 @@ fn count_selection_picks_the_least_visited_cell_within_d_g_and_extends_it() {
     let mut rng = StdRng::seed_from_u64(4);
     let delta = 3.0;
     for _ in 0..20 {
-        let sg = counts.select_subgoal(&z, d_g, delta, &mut rng);
+        let sg = counts.select_subgoal(&z, d_g, delta, false, &mut rng);
         assert_eq!(sg.cell, vec![1, -3], "the least-visited cell within d_g");
         // (13): sg = z + delta * (centre - z)
         let expected = [z[0] + delta * (1.5 - z[0]), z[1] + delta * (-2.5 - z[1])];
@@ -102,13 +102,51 @@ fn count_selection_picks_the_least_visited_cell_within_d_g_and_extends_it() {
     // ties are broken at random among the least-visited cells
     let empty = VisitCounts::new(2, 1.0);
     let picks: std::collections::HashSet<_> = (0..50)
-        .map(|_| empty.select_subgoal(&z, d_g, delta, &mut rng).cell)
+        .map(|_| empty.select_subgoal(&z, d_g, delta, false, &mut rng).cell)
         .collect();
     assert!(picks.len() > 5, "{picks:?}");
     assert!(picks.iter().all(|c| {
         let centre = [c[0] as f32 + 0.5, c[1] as f32 + 0.5];
         (centre[0] - z[0]).hypot(centre[1] - z[1]) < d_g
     }));
+}
+
+#[test]
+fn frontier_proposals_pick_only_visited_cells_and_their_neighbours() {
+    // Visits along a line of cells (0, 0) .. (3, 0); z in the first of them.
+    let mut counts = VisitCounts::new(2, 1.0);
+    for x in 0..4 {
+        for _ in 0..3 {
+            counts.record(&[x as f32 + 0.5, 0.5]);
+        }
+    }
+    let z = [0.5, 0.5];
+    let (d_g, delta) = (6.0, 1.0);
+    let mut rng = StdRng::seed_from_u64(11);
+    let next_to_the_line = |c: &Vec<i32>| (-1..=4).contains(&c[0]) && (-1..=1).contains(&c[1]);
+    let frontier: Vec<_> = (0..200)
+        .map(|_| counts.select_subgoal(&z, d_g, delta, true, &mut rng).cell)
+        .collect();
+    assert!(frontier.iter().all(next_to_the_line), "{frontier:?}");
+    assert!(
+        frontier.iter().all(|c| counts.count_cell(c) == 0.0),
+        "the least visited of them: unvisited neighbours"
+    );
+    let distinct: std::collections::HashSet<_> = frontier.iter().collect();
+    assert!(distinct.len() > 5, "ties broken at random: {distinct:?}");
+    let all: Vec<_> = (0..200)
+        .map(|_| counts.select_subgoal(&z, d_g, delta, false, &mut rng).cell)
+        .collect();
+    assert!(
+        !all.iter().all(next_to_the_line),
+        "eq. (13) as written picks cells far from every visit"
+    );
+    // No visit at all: the frontier is empty and every cell within d_g is a candidate.
+    let empty = VisitCounts::new(2, 1.0);
+    let picks: std::collections::HashSet<_> = (0..50)
+        .map(|_| empty.select_subgoal(&z, d_g, delta, true, &mut rng).cell)
+        .collect();
+    assert!(picks.len() > 5, "{picks:?}");
 }
 
 #[test]

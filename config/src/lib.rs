@@ -39,9 +39,10 @@ use serde::{Deserialize, Serialize};
 
 pub use error::ConfigError;
 pub use sections::{
-    AdjacencyConfig, CountBound, CountStaleness, DynamicsGradient, ExplorationConfig, HessConfig,
-    HierarchyConfig, HlpsConfig, IntrinsicReward, LearnerConfig, Method, RepresentationConfig,
-    SacConfig, StabilitySampling, SubgoalSpace, TaskConfig, Td3Config,
+    AdjacencyConfig, CountBound, CountCandidates, CountStaleness, DynamicsGradient,
+    ExplorationConfig, HessConfig, HierarchyConfig, HlpsConfig, IntrinsicReward, LearnerConfig,
+    Method, RepresentationConfig, SacConfig, StabilitySampling, SubgoalSpace, TaskConfig,
+    Td3Config,
 };
 
 /// The version of the config schema that this crate reads.

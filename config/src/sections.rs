@@ -627,6 +627,19 @@ pub enum CountBound {
     Scale,
 }
 
+/// Which cells an eq. (13) proposal may pick (`exploration.count_candidates`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CountCandidates {
+    /// Every cell whose centre lies within d_g of phi_c(s_t) (eq. 13 as written). In a 2-d
+    /// latent most of them are space no state maps to, so the least-visited one is close to
+    /// a random direction.
+    All,
+    /// Only cells that are visited or next to a visited one (a frontier: the cell itself or
+    /// one of its 3^dim - 1 neighbours has a count above 0); all of them where none is.
+    Frontier,
+}
+
 /// How the count grid follows a representation update (phi_c moves the cells under the counts).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -676,6 +689,9 @@ pub struct ExplorationConfig {
     /// each coordinate (bends its direction towards the box's corners), or `scale` the whole
     /// offset down to the box along its direction.
     pub count_bound: CountBound,
+    /// Which cells within d_g an eq. (13) proposal picks from: `all` (the paper) or
+    /// `frontier` (visited cells and their neighbours).
+    pub count_candidates: CountCandidates,
     /// What happens to the counts when phi_c is updated.
     pub count_staleness: CountStaleness,
     /// Multiplier of every count after a representation update, for `count_staleness = "decay"`.
@@ -700,6 +716,7 @@ impl Default for ExplorationConfig {
             count_extension: 3.0,
             count_probability: 0.3,
             count_bound: CountBound::Clip,
+            count_candidates: CountCandidates::All,
             count_staleness: CountStaleness::ReEmbed,
             count_decay: 0.5,
         }
