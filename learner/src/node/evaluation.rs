@@ -78,6 +78,11 @@ impl Evaluations {
         self.pending.is_some()
     }
 
+    /// Whether an evaluation is due at `step`: none is out and the schedule has reached it.
+    pub fn is_due(&self, step: u64) -> bool {
+        self.pending.is_none() && step >= self.next_due
+    }
+
     /// The request of an evaluation due at `step` (none out, the schedule reached) on the
     /// policies of `version`, split over `evaluators`; `None` when none is due or no actor can
     /// take it.
@@ -87,7 +92,7 @@ impl Evaluations {
         version: u64,
         evaluators: HashSet<String>,
     ) -> Option<EvalRequest> {
-        if self.pending.is_some() || step < self.next_due || evaluators.is_empty() {
+        if !self.is_due(step) || evaluators.is_empty() {
             return None;
         }
         self.last_id += 1;

@@ -524,7 +524,8 @@ impl<'a> Runner<'a> {
     fn evaluate(&mut self) -> Result<(), LearnerError> {
         let step = self.trainer.env_steps();
         let version = self.trainer.version();
-        if !self.evaluations.is_pending()
+        // The evaluators only when one is due: this runs after every event.
+        if self.evaluations.is_due(step)
             && let Some(request) = self
                 .evaluations
                 .ask(step, version, self.roster.evaluators())
