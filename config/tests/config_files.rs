@@ -292,6 +292,83 @@ fn every_baseline_config_loads_and_names_its_method_and_task() {
     assert!(seen >= 1);
 }
 
+/// `(section, key, comment)` of every `key = value` line of a config's text (section `""`
+/// before the first header; comment `""` where the line has none).
+fn assignments(text: &str) -> Vec<(String, String, String)> {
+    let mut section = String::new();
+    let mut found = Vec::new();
+    for line in text.lines() {
+        if let Some(name) = line.strip_prefix('[') {
+            section = name.split(']').next().unwrap().to_string();
+        } else if let Some((key, rest)) = line.split_once('=') {
+            if !key.trim_start().starts_with('#') {
+                let comment = rest.split_once('#').map_or("", |(_, c)| c.trim_start());
+                found.push((section.clone(), key.trim().to_string(), comment.to_string()));
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
+    let csr = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
+    let csr: toml::Table = toml::from_str(&csr.to_toml_string()).unwrap();
+    let csr_text = antmaze_u_text();
+    let csr_keys: Vec<(String, String)> = assignments(&csr_text)
+        .into_iter()
+        .map(|(section, key, _)| (section, key))
+        .collect();
+    // The sections of CSR's file; a section only a baseline's file has is that method's own.
+    let shared: Vec<String> = csr_text
+        .lines()
+        .filter_map(|l| l.strip_prefix('[')?.split(']').next().map(String::from))
+        .collect();
+    for (method, tags) in [
+        ("lesson", &["lesson"][..]),
+        ("hess", &["lesson", "hess"]),
+        ("hlps", &["lesson", "hlps"]),
+        ("hrac", &["hrac"]),
+    ] {
+        let path = configs_dir().join(format!("baselines/antmaze-u-{method}.toml"));
+        let marked: Vec<(String, String)> = assignments(&std::fs::read_to_string(&path).unwrap())
+            .into_iter()
+            .filter(|(_, _, comment)| tags.iter().any(|t| comment.starts_with(&format!("{t}:"))))
+            .map(|(section, key, _)| (section, key))
+            .collect();
+        let baseline: toml::Table =
+            toml::from_str(&Config::load(&path).unwrap().to_toml_string()).unwrap();
+        for (section, values) in &baseline {
+            let Some(values) = values.as_table() else {
+                let same = csr.get(section) == Some(values);
+                assert!(same || section == "method", "{method}: top-level {section}");
+                continue;
+            };
+            if !shared.contains(section) {
+                continue;
+            }
+            for (key, value) in values {
+                let at = (section.clone(), key.clone());
+                let differs = csr[section.as_str()].get(key) != Some(value);
+                let is_marked = marked.contains(&at);
+                // A changed value is marked; a marked value is changed, or one CSR's file
+                // leaves to its default (a method naming its own setting).
+                assert!(
+                    if differs { is_marked } else { !is_marked || !csr_keys.contains(&at) },
+                    "{method}: {section}.{key} is {value} (marked: {is_marked}); a baseline \
+                     differs from configs/antmaze-u.toml exactly in its marked lines"
+                );
+            }
+        }
+    }
+    // The flat SAC shares the task, the evaluation and the run's schedules.
+    let sac = Config::load(configs_dir().join("baselines/antmaze-u-sac.toml")).unwrap();
+    let sac: toml::Table = toml::from_str(&sac.to_toml_string()).unwrap();
+    for section in ["task", "learner"] {
+        assert_eq!(sac[section], csr[section], "sac: [{section}]");
+    }
+}
+
 #[test]
 fn a_method_holds_the_sections_to_its_own_terms() {
     let lesson = || {
