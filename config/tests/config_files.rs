@@ -353,8 +353,13 @@ fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
                 let is_marked = marked.contains(&at);
                 // A changed value is marked; a marked value is changed, or one CSR's file
                 // leaves to its default (a method naming its own setting).
+                let explained = if differs {
+                    is_marked
+                } else {
+                    !is_marked || !csr_keys.contains(&at)
+                };
                 assert!(
-                    if differs { is_marked } else { !is_marked || !csr_keys.contains(&at) },
+                    explained,
                     "{method}: {section}.{key} is {value} (marked: {is_marked}); a baseline \
                      differs from configs/antmaze-u.toml exactly in its marked lines"
                 );
