@@ -300,11 +300,11 @@ fn assignments(text: &str) -> Vec<(String, String, String)> {
     for line in text.lines() {
         if let Some(name) = line.strip_prefix('[') {
             section = name.split(']').next().unwrap().to_string();
-        } else if let Some((key, rest)) = line.split_once('=') {
-            if !key.trim_start().starts_with('#') {
-                let comment = rest.split_once('#').map_or("", |(_, c)| c.trim_start());
-                found.push((section.clone(), key.trim().to_string(), comment.to_string()));
-            }
+        } else if let Some((key, rest)) = line.split_once('=')
+            && !key.trim_start().starts_with('#')
+        {
+            let comment = rest.split_once('#').map_or("", |(_, c)| c.trim_start());
+            found.push((section.clone(), key.trim().to_string(), comment.to_string()));
         }
     }
     found
