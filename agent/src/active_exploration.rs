@@ -22,7 +22,9 @@ use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
+use crate::AgentError;
 use crate::counts::{Cell, VisitCounts};
+use crate::state::Persisted;
 
 /// The chosen exploration subgoal of [`choose`].
 #[derive(Debug, Clone, PartialEq)]
@@ -140,11 +142,6 @@ impl ActiveExploration {
         self.potential.values().sum()
     }
 
-    /// Its state as bytes (checkpoints; deterministic: maps in cell order).
-    pub fn state_bytes(&self) -> Result<Vec<u8>, crate::AgentError> {
-        crate::state::encode(self)
-    }
-
     /// The state of [`Self::state_bytes`], refused unless it is over `dim` dimensions with
     /// cells of `cell_size`; its success window becomes `window` (the last ones kept).
     pub fn from_state_bytes(
@@ -214,6 +211,20 @@ impl ActiveExploration {
         }
         let points = scored.iter().flat_map(|(_, p)| p.iter().copied()).collect();
         (points, scored.into_iter().map(|(s, _)| s).collect())
+    }
+}
+
+impl Persisted for ActiveExploration {
+    /// Its state as bytes (checkpoints; deterministic: maps in cell order).
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        crate::state::encode(self)
+    }
+
+    /// Puts back what [`Persisted::state_bytes`] wrote, refused unless it fits this one's
+    /// shapes (as [`ActiveExploration::from_state_bytes`]).
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        *self = Self::from_state_bytes(bytes, self.dim, self.cell_size, self.window)?;
+        Ok(())
     }
 }
 

@@ -26,6 +26,7 @@ use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::nn::{Mlp, MlpConfig};
 use crate::representation::{row_count, tensor};
+use crate::state::Persisted;
 use crate::{AgentError, loss, state, weights};
 
 /// The explored cells of the subgoal space and which of them are k-step adjacent.
@@ -278,10 +279,12 @@ impl Adjacency {
     pub fn network_bytes(&self) -> Result<Vec<u8>, AgentError> {
         weights::to_bytes(&self.net.valid())
     }
+}
 
+impl Persisted for Adjacency {
     /// Everything [`Adjacency::load_state_bytes`] needs to go on as this one would: `psi`,
     /// its optimiser state and the graph.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         state::encode(&AdjacencyState {
             net: self.network_bytes()?,
             optim: state::optimizer_bytes(&self.optim)?,
@@ -291,7 +294,7 @@ impl Adjacency {
     }
 
     /// Loads what [`Adjacency::state_bytes`] wrote, from an `Adjacency` of the same config.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         let saved: AdjacencyState = state::decode(bytes, "adjacency state")?;
         let g = &saved.graph;
         if (g.dim, g.cell_size, g.k) != (self.graph.dim, self.graph.cell_size, self.graph.k)

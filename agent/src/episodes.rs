@@ -29,6 +29,7 @@ use std::collections::VecDeque;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::state::Persisted;
 use crate::subgoal_space::SubgoalEncoder;
 use crate::{AgentError, state};
 
@@ -207,16 +208,6 @@ impl EpisodeStore {
             self.transition_ends.push(transitions);
             self.state_ends.push(states);
         }
-    }
-
-    /// The store as bytes, for a checkpoint ([`EpisodeStore::from_state_bytes`] reads them).
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
-        state::encode(&StoreState {
-            obs_dim: self.obs_dim,
-            action_dim: self.action_dim,
-            first_id: self.first_id,
-            episodes: &self.episodes,
-        })
     }
 
     /// A store of `capacity` episodes holding what [`EpisodeStore::state_bytes`] wrote, with
@@ -525,5 +516,24 @@ impl EpisodeStore {
             episode: self.first_id + episode as u64,
             step: index - start,
         }
+    }
+}
+
+impl Persisted for EpisodeStore {
+    /// The store as bytes, for a checkpoint ([`EpisodeStore::from_state_bytes`] reads them).
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        state::encode(&StoreState {
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            first_id: self.first_id,
+            episodes: &self.episodes,
+        })
+    }
+
+    /// Puts back what [`Persisted::state_bytes`] wrote, refused unless it fits this one's
+    /// shapes (as [`EpisodeStore::from_state_bytes`]).
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        *self = Self::from_state_bytes(bytes, self.obs_dim, self.action_dim, self.capacity)?;
+        Ok(())
     }
 }

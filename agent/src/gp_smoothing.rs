@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::{FusedAdam, FusedAdamState};
 use crate::device::Backend;
+use crate::state::Persisted;
 use crate::{AgentError, weights};
 
 /// The Matérn-3/2 kernel's parameters, as logs (HLPS's parametrisation).
@@ -419,17 +420,6 @@ impl GpTrainer {
         Ok(loss)
     }
 
-    /// Everything a resumed run needs to go on as this one would.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
-        crate::state::encode(&GpTrainerState {
-            kernel: self.kernel.to_array(),
-            adam: self
-                .adam
-                .as_ref()
-                .map(|s| (s.time as u64, array3(&s.moment_1), array3(&s.moment_2))),
-        })
-    }
-
     /// A trainer of `config` in the state that [`GpTrainer::state_bytes`] wrote.
     pub fn from_state_bytes(config: &HlpsConfig, bytes: &[u8]) -> Result<Self, AgentError> {
         let saved: GpTrainerState = crate::state::decode(bytes, "GP kernel state")?;
@@ -442,6 +432,26 @@ impl GpTrainer {
             }),
             config: config.clone(),
         })
+    }
+}
+
+impl Persisted for GpTrainer {
+    /// Everything a resumed run needs to go on as this one would.
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        crate::state::encode(&GpTrainerState {
+            kernel: self.kernel.to_array(),
+            adam: self
+                .adam
+                .as_ref()
+                .map(|s| (s.time as u64, array3(&s.moment_1), array3(&s.moment_2))),
+        })
+    }
+
+    /// Puts back what [`Persisted::state_bytes`] wrote, refused unless it fits this one's
+    /// shapes (as [`GpTrainer::from_state_bytes`]).
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        *self = Self::from_state_bytes(&self.config, bytes)?;
+        Ok(())
     }
 }
 

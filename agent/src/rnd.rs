@@ -21,6 +21,7 @@ use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::nn::{Mlp, MlpConfig};
 use crate::representation::{row_count, tensor};
+use crate::state::Persisted;
 use crate::{AgentError, loss, state, weights};
 use serde::{Deserialize, Serialize};
 
@@ -116,10 +117,12 @@ impl Rnd {
     pub fn load_target(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         weights::load_bytes(&mut self.target, bytes)
     }
+}
 
+impl Persisted for Rnd {
     /// Everything [`Rnd::load_state_bytes`] needs to go on training as this one would: both
     /// networks and the predictor's optimiser state.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         state::encode(&RndState {
             predictor: self.predictor_bytes()?,
             target: self.target_bytes()?,
@@ -128,14 +131,16 @@ impl Rnd {
     }
 
     /// Loads what [`Rnd::state_bytes`] wrote, from an `Rnd` of the same config.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         let saved: RndState = state::decode(bytes, "RND state")?;
         self.load_predictor(&saved.predictor)?;
         self.load_target(&saved.target)?;
         self.optim = state::load_optimizer(FusedAdam::default().init(), &saved.optim)?;
         Ok(())
     }
+}
 
+impl Rnd {
     fn target_device(&self) -> Device {
         self.target.layers[0].weight.device()
     }

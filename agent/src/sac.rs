@@ -22,7 +22,7 @@ use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::nn::{Mlp, MlpConfig, polyak_update};
 use crate::representation::row_count;
-use crate::state::{self, RngState, TrainingRng};
+use crate::state::{self, Persisted, RngState, TrainingRng};
 use crate::td3::{Batch, TwinCritic};
 use crate::{AgentError, loss, weights};
 
@@ -272,11 +272,13 @@ impl Sac {
     pub fn critic_bytes(&self) -> Result<Vec<u8>, AgentError> {
         weights::to_bytes(&self.critic.valid())
     }
+}
 
+impl Persisted for Sac {
     /// Everything [`Sac::load_state_bytes`] needs to go on training exactly as this one would:
     /// the networks, the target critics, the temperature, the three optimisers' states, the
     /// noise RNG and the update count.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         state::encode(&SacState {
             actor: self.actor_bytes()?,
             critic: self.critic_bytes()?,
@@ -291,7 +293,7 @@ impl Sac {
     }
 
     /// Loads what [`Sac::state_bytes`] wrote, from a `Sac` of the same sizes.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         let saved: SacState = state::decode(bytes, "SAC state")?;
         let actor = weights::with_bytes(self.actor.valid(), &saved.actor)?;
         let critic = weights::with_bytes(self.critic.valid(), &saved.critic)?;
@@ -309,7 +311,9 @@ impl Sac {
         self.updates = saved.updates;
         Ok(())
     }
+}
 
+impl Sac {
     /// `[rows, cols]` standard normal noise from the learner's RNG, on the autodiff device.
     fn noise(&mut self, rows: usize, cols: usize) -> Tensor<2> {
         let eps: Vec<f32> = (0..rows * cols)

@@ -2,10 +2,10 @@
 //!
 //! A network's weights alone ([`crate::weights`]) are enough to act and to evaluate; to go on
 //! training, a checkpoint also needs each optimiser's moments and step counts, the target
-//! networks, every random number generator's position and the update counters. Each trained
-//! component ([`crate::td3::Td3`], [`crate::representation::Representation`],
-//! [`crate::rnd::Rnd`], [`crate::counts::VisitCounts`], [`crate::episodes::EpisodeStore`]) turns
-//! all of that into one byte string with `state_bytes` and back with `load_state_bytes`.
+//! networks, every random number generator's position and the update counters. Each part a
+//! checkpoint keeps as a file ([`crate::td3::Td3`], [`crate::representation::Representation`],
+//! [`crate::rnd::Rnd`], [`crate::episodes::EpisodeStore`], ...) is [`Persisted`]: it turns all
+//! of that into one byte string and puts it back in place.
 //!
 //! Optimiser states are burn's records (burnpack), keyed by parameter id; the weights' burnpack
 //! records carry the same ids, so a module loaded from its bytes finds its optimiser state again.
@@ -21,6 +21,16 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::AgentError;
+
+/// A part of a trainer's state that a checkpoint keeps as one file (and a rollback as one
+/// byte string). The part keeps its shapes and settings; bytes that do not fit them are
+/// refused with [`AgentError::CorruptState`] and leave it as it was.
+pub trait Persisted {
+    /// Everything the part needs to go on exactly where it is.
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError>;
+    /// Puts back what [`Persisted::state_bytes`] wrote.
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError>;
+}
 
 /// The random number generator of everything that trains here: ChaCha with 12 rounds, the
 /// algorithm behind `rand::rngs::StdRng` (the same stream for the same `seed_from_u64`), whose

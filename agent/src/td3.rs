@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::FusedAdam;
 use crate::nn::polyak_update;
-use crate::state::{self, RngState, TrainingRng};
+use crate::state::{self, Persisted, RngState, TrainingRng};
 use crate::{AgentError, weights};
 
 /// One minibatch of transitions, row-major f32 slices as the learner's replay stores them.
@@ -285,10 +285,12 @@ impl Td3 {
     pub fn critic_bytes(&self) -> Result<Vec<u8>, AgentError> {
         weights::to_bytes(&self.critic.valid())
     }
+}
 
+impl Persisted for Td3 {
     /// Everything [`Td3::load_state_bytes`] needs to go on training exactly as this one would:
     /// the four networks, both optimisers' states, the noise RNG and the update count.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         state::encode(&Td3State {
             actor: self.actor_bytes()?,
             critic: self.critic_bytes()?,
@@ -302,7 +304,7 @@ impl Td3 {
     }
 
     /// Loads what [`Td3::state_bytes`] wrote, from a `Td3` of the same shapes.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         let saved: Td3State = state::decode(bytes, "TD3 state")?;
         let actor = weights::with_bytes(self.actor.valid(), &saved.actor)?;
         let critic = weights::with_bytes(self.critic.valid(), &saved.critic)?;
@@ -319,7 +321,9 @@ impl Td3 {
         self.updates = saved.updates;
         Ok(())
     }
+}
 
+impl Td3 {
     /// `[rows, cols]` tensor on the autodiff device from a row-major slice.
     fn tensor(&self, data: &[f32], rows: usize, cols: usize) -> Tensor<2> {
         Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), &self.device)

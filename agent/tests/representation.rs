@@ -8,6 +8,7 @@ use csr_agent::loss;
 use csr_agent::representation::{
     CausalEncoder, Decoder, LatentDynamics, NonCausalEncoder, ReprLosses, Representation,
 };
+use csr_agent::state::Persisted;
 use csr_config::RepresentationConfig;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};

@@ -2,6 +2,7 @@
 
 use csr_agent::AgentError;
 use csr_agent::device::Backend;
+use csr_agent::state::Persisted;
 use csr_agent::td3::{ActionBounds, Actor, Batch, PolicyNet, PolicySpec, Td3, TwinCritic};
 use csr_config::Td3Config;
 

@@ -434,8 +434,8 @@ pub fn verify(run_dir: &Path) -> Result<CheckpointState, CheckpointError> {
     let dir = checkpoint_dir(run_dir);
     // From the run folder: `load_config` finds the checkpoint folder the same way, and names
     // `<run>/checkpoint/state.toml` when it is missing.
-    let config = load_config(run_dir)?;
-    let state = read_resumable_state(&dir, config.method)?;
+    load_config(run_dir)?;
+    let state = read_resumable_state(&dir)?;
     for name in state.checksums.keys() {
         read_checked(&dir, &state, name)?;
     }
@@ -443,11 +443,9 @@ pub fn verify(run_dir: &Path) -> Result<CheckpointState, CheckpointError> {
 }
 
 /// The state file of the checkpoint folder `dir`, refused unless it is of [`FORMAT`] and lists
-/// the training state of `method` ([`state_files::of`]).
-fn read_resumable_state(
-    dir: &Path,
-    method: csr_config::Method,
-) -> Result<CheckpointState, CheckpointError> {
+/// training state (a network snapshot lists networks only). Which files a method's training
+/// state holds, its trainer says ([`Trainer::state_file_names`]); [`resume`] reads those.
+fn read_resumable_state(dir: &Path) -> Result<CheckpointState, CheckpointError> {
     let state = read_state(dir)?;
     if state.format != FORMAT {
         return Err(CheckpointError::Invalid {
@@ -464,19 +462,21 @@ fn read_resumable_state(
             ),
         });
     }
-    if let Some(missing) = state_files::of(method)
-        .into_iter()
-        .find(|name| !state.checksums.contains_key(*name))
-    {
-        return Err(CheckpointError::Invalid {
-            path: dir.join(STATE_FILE),
-            why: format!(
-                "lists no training state ({missing}): a network snapshot, which `csr eval` \
-                 reads but --resume cannot"
-            ),
-        });
+    if !state.checksums.contains_key(state_files::LEARNER) {
+        return Err(no_training_state(dir, state_files::LEARNER));
     }
     Ok(state)
+}
+
+/// A checkpoint whose state file does not list `missing`, a file of its training state.
+fn no_training_state(dir: &Path, missing: &str) -> CheckpointError {
+    CheckpointError::Invalid {
+        path: dir.join(STATE_FILE),
+        why: format!(
+            "lists no training state ({missing}): a network snapshot, which `csr eval` \
+             reads but --resume cannot"
+        ),
+    }
 }
 
 /// The trainer of a run folder's checkpoint, exactly as it was saved, its networks on
@@ -495,23 +495,33 @@ pub fn resume(
     // From the run folder: `load_config` finds the checkpoint folder the same way, and names
     // `<run>/checkpoint/state.toml` when it is missing.
     let config = load_config(run_dir)?;
-    let state = read_resumable_state(&dir, config.method)?;
-    let mut contents = BTreeMap::new();
-    for name in state_files::of(config.method) {
-        contents.insert(name, read_checked(&dir, &state, name)?);
-    }
+    let state = read_resumable_state(&dir)?;
     let shapes = crate::node::run_shapes(&config).map_err(|e| CheckpointError::Invalid {
         path: dir.join(CONFIG_FILE),
         why: e.to_string(),
     })?;
-    let trainer = Trainer::restore(&config, shapes, backend, |name| {
-        contents.remove(name).unwrap_or_default()
+    // Each file the trainer asks for is checked as it is read; the first that fails is the
+    // error, whatever the trainer then made of the empty bytes it got instead.
+    let mut unreadable = None;
+    let restored = Trainer::restore(&config, shapes, backend, |name| {
+        let read = if state.checksums.contains_key(name) {
+            read_checked(&dir, &state, name)
+        } else {
+            Err(no_training_state(&dir, name))
+        };
+        read.unwrap_or_else(|e| {
+            unreadable.get_or_insert(e);
+            Vec::new()
+        })
     })
     .map_err(|e| CheckpointError::Invalid {
         path: dir.join(CONFIG_FILE),
         why: e.to_string(),
-    })?
-    .map_err(|e| CheckpointError::Invalid {
+    })?;
+    if let Some(e) = unreadable {
+        return Err(e);
+    }
+    let trainer = restored.map_err(|e| CheckpointError::Invalid {
         path: dir.join(e.file),
         why: e.cause.to_string(),
     })?;
@@ -695,7 +705,7 @@ mod tests {
         let trainer = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
         save(&trainer, run_dir).unwrap();
         let state = verify(run_dir).unwrap();
-        for name in state_files::of(config.method) {
+        for name in trainer.state_file_names() {
             assert!(state.checksums.contains_key(name), "{name}");
         }
         assert!(!state.checksums.contains_key(state_files::LOW_TD3));

@@ -69,6 +69,8 @@
 //! each column in storage order, so [`ReplayBuffer::from_bytes`] restores the buffer exactly,
 //! including which slot the next push overwrites and what a seeded sample returns.
 
+use csr_agent::AgentError;
+use csr_agent::state::Persisted;
 use rand::Rng;
 use thiserror::Error;
 
@@ -502,6 +504,20 @@ impl ReplayBuffer {
             }
         }
         Ok(buffer)
+    }
+}
+
+impl Persisted for ReplayBuffer {
+    /// [`ReplayBuffer::to_bytes`].
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        Ok(self.to_bytes())
+    }
+
+    /// [`ReplayBuffer::from_bytes`] of this buffer's own spec.
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+        *self = Self::from_bytes(bytes, &self.spec)
+            .map_err(|e| AgentError::CorruptState(e.to_string()))?;
+        Ok(())
     }
 }
 

@@ -11,6 +11,7 @@
 use csr_agent::AgentError;
 use csr_agent::device::Backend;
 use csr_agent::networks;
+use csr_agent::state::Persisted;
 use csr_config::Config;
 use csr_protocol::{Bundle, NamedWeights, Shapes};
 use serde::{Deserialize, Serialize};
@@ -365,7 +366,7 @@ impl Trainer {
             found.map(|(_, bytes)| bytes.clone()).unwrap_or_default()
         };
         match &mut self.agent {
-            Agent::TwoLevel(two) => two.load_learned(&self.config, &mut file),
+            Agent::TwoLevel(two) => two.load_learned(&mut file),
             Agent::Flat(flat) => flat.load_learned(&mut file),
         }
         .map_err(|e| AgentError::CorruptState(e.to_string()))?;
@@ -390,7 +391,7 @@ impl Trainer {
     /// representation and RND with their optimisers, targets and RNGs, both replay buffers, the
     /// episode store, the visit counts, the rate limiter's ledger, the high-level schedule, the
     /// trainer's RNG and its counters, and HRAC's adjacency network and graph; for the flat
-    /// agent SAC, its replay, its RNG and the counters ([`state_files::of`] lists the files of
+    /// agent SAC, its replay, its RNG and the counters ([`Trainer::state_file_names`] lists the files of
     /// a method). Not saved: the subgoal statistics gathered since the last representation
     /// round (diagnostics only; they start again at a resume).
     pub fn state_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
@@ -404,6 +405,16 @@ impl Trainer {
             Agent::TwoLevel(two) => two.state_files(counters),
             Agent::Flat(flat) => flat.state_files(counters),
         }
+    }
+
+    /// The names of [`Trainer::state_files`], in order: the saved parts of this trainer's
+    /// method, then [`state_files::LEARNER`].
+    pub fn state_file_names(&self) -> Vec<&'static str> {
+        let parts = match &self.agent {
+            Agent::TwoLevel(two) => two.parts().into_iter().map(|p| p.file).collect(),
+            Agent::Flat(flat) => flat.parts().into_iter().map(|p| p.file).collect::<Vec<_>>(),
+        };
+        parts.into_iter().chain([state_files::LEARNER]).collect()
     }
 
     /// A trainer of `config` and `shapes` in the state that [`Trainer::state_files`] wrote;
@@ -420,7 +431,7 @@ impl Trainer {
     ) -> Result<Result<Self, RestoreError>, LearnerError> {
         let mut trainer = Self::new(config, shapes, backend)?;
         let counters = match &mut trainer.agent {
-            Agent::TwoLevel(two) => two.load_state(&trainer.config, &trainer.shapes, &mut file),
+            Agent::TwoLevel(two) => two.load_state(&mut file),
             Agent::Flat(flat) => flat.load_state(&mut file),
         };
         Ok(counters.map(|counters| {
@@ -464,36 +475,62 @@ pub mod state_files {
     pub const SAC: &str = "sac.state";
     /// The flat SAC's replay buffer.
     pub const FLAT_REPLAY: &str = "flat_replay.bin";
-    /// The files every two-level method's checkpoint holds, in the order
-    /// [`super::Trainer::state_files`] writes them.
-    pub const ALL: [&str; 8] = [
-        LOW_TD3,
-        HIGH_TD3,
-        REPRESENTATION,
-        RND,
-        LOW_REPLAY,
-        HIGH_REPLAY,
-        EPISODE_STORE,
-        LEARNER,
-    ];
+}
 
-    /// The files the flat SAC's checkpoint holds, in order.
-    pub const FLAT: [&str; 3] = [SAC, FLAT_REPLAY, LEARNER];
+/// Whether an update round changes a saved part ([`Part`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Learned {
+    /// Networks, targets, optimisers, update counts: what a rollback puts back.
+    Yes,
+    /// Data (replays, the episode store, exploration's tallies), kept by a rollback.
+    No,
+}
 
-    /// The files a checkpoint of `method` holds: [`ALL`], then [`ADJACENCY`] for HRAC or
-    /// [`ACTIVE_EXPLORATION`] for HESS or [`SUBGOAL_GP`] for HLPS; [`FLAT`] for SAC.
-    pub fn of(method: csr_config::Method) -> Vec<&'static str> {
-        if !method.is_hierarchical() {
-            return FLAT.to_vec();
-        }
-        let own = match method {
-            csr_config::Method::Hrac => Some(ADJACENCY),
-            csr_config::Method::Hess => Some(ACTIVE_EXPLORATION),
-            csr_config::Method::Hlps => Some(SUBGOAL_GP),
-            _ => None,
-        };
-        ALL.into_iter().chain(own).collect()
+/// One part of a trainer's state that a checkpoint keeps as the file `file` ([`state_files`]).
+pub(crate) struct Part<P> {
+    /// Its file name in the checkpoint folder.
+    pub(crate) file: &'static str,
+    /// Whether a round changes it.
+    pub(crate) learned: Learned,
+    /// The part, borrowed to save or to load into.
+    pub(crate) part: P,
+}
+
+impl<P> Part<P> {
+    /// `part` as the file `file`, if the trainer has it.
+    pub(crate) fn of(file: &'static str, learned: Learned, part: Option<P>) -> Option<Self> {
+        part.map(|part| Self {
+            file,
+            learned,
+            part,
+        })
     }
+}
+
+/// The bytes of every part of `parts` whose [`Learned`] is in `which`, by file name.
+pub(crate) fn save_parts(
+    parts: Vec<Part<&dyn Persisted>>,
+    which: &[Learned],
+) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+    (parts.into_iter())
+        .filter(|p| which.contains(&p.learned))
+        .map(|p| Ok((p.file, p.part.state_bytes()?)))
+        .collect()
+}
+
+/// Loads every part of `parts` whose [`Learned`] is in `which` from `file`.
+pub(crate) fn load_parts(
+    parts: Vec<Part<&mut dyn Persisted>>,
+    which: &[Learned],
+    file: &mut impl FnMut(&'static str) -> Vec<u8>,
+) -> Result<(), RestoreError> {
+    for p in parts.into_iter().filter(|p| which.contains(&p.learned)) {
+        (p.part.load_state_bytes(&file(p.file))).map_err(|cause| RestoreError {
+            file: p.file,
+            cause,
+        })?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -506,6 +543,21 @@ pub(crate) mod tests {
     use std::collections::HashMap;
 
     const STEPS: usize = 60;
+
+    /// The files a two-level method's checkpoint holds, in order, with its `own` part.
+    fn two_level_files(own: Option<&'static str>) -> Vec<&'static str> {
+        use state_files::*;
+        let parts = [
+            LOW_TD3,
+            HIGH_TD3,
+            REPRESENTATION,
+            RND,
+            LOW_REPLAY,
+            HIGH_REPLAY,
+            EPISODE_STORE,
+        ];
+        parts.into_iter().chain(own).chain([LEARNER]).collect()
+    }
 
     /// A trainer of `config` and `shapes` restored from `saved`'s state files.
     fn restored_from(saved: &Trainer, config: &Config, shapes: Shapes) -> Trainer {
@@ -853,8 +905,8 @@ pub(crate) mod tests {
 
         // Its checkpoint carries the network and the graph, and goes on exactly.
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
-        assert_eq!(names, state_files::of(Method::Hrac));
-        assert_eq!(names.last(), Some(&state_files::ADJACENCY));
+        assert_eq!(names, two_level_files(Some(state_files::ADJACENCY)));
+        assert_eq!(names, saved.state_file_names());
         let files: Vec<String> = saved
             .network_files()
             .unwrap()
@@ -944,8 +996,11 @@ pub(crate) mod tests {
         saved.bundle().unwrap().validate(&shapes).unwrap();
 
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
-        assert_eq!(names, state_files::of(Method::Hess));
-        assert_eq!(names.last(), Some(&state_files::ACTIVE_EXPLORATION));
+        assert_eq!(
+            names,
+            two_level_files(Some(state_files::ACTIVE_EXPLORATION))
+        );
+        assert_eq!(names, saved.state_file_names());
         let mut restored = restored_from(&saved, &config, shapes);
         assert_eq!(
             two_level(&restored).subgoals.active,
@@ -1011,7 +1066,8 @@ pub(crate) mod tests {
         bundle.validate(&shapes).unwrap();
 
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
-        assert_eq!(names, state_files::of(Method::Hlps));
+        assert_eq!(names, two_level_files(Some(state_files::SUBGOAL_GP)));
+        assert_eq!(names, saved.state_file_names());
         let mut restored = restored_from(&saved, &config, shapes);
         assert_eq!(kernel(&restored), trained);
         // Episodes 5 and 6: a GP round at 6, from the restored Adam moments.
@@ -1125,7 +1181,9 @@ pub(crate) mod tests {
         assert_eq!(files, ["sac_actor.bpk", "sac_critic.bpk"]);
 
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
-        assert_eq!(names, state_files::of(Method::Sac));
+        use state_files::*;
+        assert_eq!(names, [SAC, FLAT_REPLAY, LEARNER]);
+        assert_eq!(names, saved.state_file_names());
         let mut restored = restored_from(&saved, &config, shapes.clone());
         let counters = |t: &Trainer| (t.env_steps(), t.episodes(), t.version(), t.replay_sizes());
         assert_eq!(counters(&restored), counters(&saved));
@@ -1154,7 +1212,8 @@ pub(crate) mod tests {
         }
         let files: HashMap<&str, Vec<u8>> = saved.state_files().unwrap().into_iter().collect();
         let names: Vec<&str> = saved.state_files().unwrap().iter().map(|f| f.0).collect();
-        assert_eq!(names, state_files::ALL, "one list of state files");
+        assert_eq!(names, two_level_files(None));
+        assert_eq!(names, saved.state_file_names(), "one list of state files");
         let mut restored = Trainer::restore(&config, shapes.clone(), Backend::default(), |name| {
             files[name].clone()
         })

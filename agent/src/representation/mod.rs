@@ -58,6 +58,7 @@ use serde::{Deserialize, Serialize};
 use crate::adam::FusedAdam;
 use crate::device::Backend;
 use crate::episodes::{ContrastiveBatch, EpisodeStore, SlownessBatch, StateRef, TransitionBatch};
+use crate::state::Persisted;
 use crate::subgoal_space::SubgoalEncoder;
 use crate::{AgentError, loss, state, weights};
 pub(crate) use encoder::{row_count, tensor};
@@ -688,12 +689,14 @@ impl Representation {
             weights::to_bytes(&self.dynamics.valid())?,
         ))
     }
+}
 
+impl Persisted for Representation {
     /// Everything [`Representation::load_state_bytes`] needs to go on training as this one
     /// would: the weights, both optimisers' states and the update count. A checkpoint is taken
     /// between update rounds, and each round begins by taking `phi_{c,old}` and the stability
     /// sets anew, so they are not saved.
-    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+    fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         let (encoders, dynamics) = self.to_bytes()?;
         state::encode(&RepresentationState {
             encoders,
@@ -706,7 +709,7 @@ impl Representation {
 
     /// Loads what [`Representation::state_bytes`] wrote, from a model of the same config and
     /// shapes; the loaded `phi_c` becomes `phi_{c,old}`.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
+    fn load_state_bytes(&mut self, bytes: &[u8]) -> Result<(), AgentError> {
         let saved: RepresentationState = state::decode(bytes, "representation state")?;
         let mut encoders = self.encoders.valid();
         weights::load_bytes(&mut encoders, &saved.encoders)?;
@@ -721,7 +724,9 @@ impl Representation {
         self.updates = saved.updates;
         Ok(())
     }
+}
 
+impl Representation {
     /// Per-anchor `L_nce` of a contrastive batch under `phi_c` (eq. 7-8), in one pass.
     ///
     /// # Shapes

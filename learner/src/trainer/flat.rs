@@ -6,14 +6,16 @@ use csr_agent::AgentError;
 use csr_agent::device::Backend;
 use csr_agent::networks;
 use csr_agent::sac::{Sac, SacSpec};
-use csr_agent::state::{self, RngState, TrainingRng};
+use csr_agent::state::{self, Persisted, RngState, TrainingRng};
 use csr_agent::td3::Batch as SacBatch;
 use csr_config::Config;
 use csr_protocol::Shapes;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use super::{Counters, Mean, RestoreError, RoundReport, state_files};
+use super::{
+    Counters, Learned, Mean, Part, RestoreError, RoundReport, load_parts, save_parts, state_files,
+};
 use crate::assembly::Episode;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::transitions::push_flat;
@@ -106,7 +108,41 @@ impl FlatLearner {
         Ok(vec![(networks::SAC_CRITIC, self.sac.critic_bytes()?)])
     }
 
-    /// SAC's, the replay's and the trainer's `counters`' files of [`super::Trainer::state_files`].
+    /// Every saved part but [`state_files::LEARNER`]: SAC (networks, targets, temperature,
+    /// optimisers: what a round changes) and the replay.
+    pub(super) fn parts(&self) -> Vec<Part<&dyn Persisted>> {
+        vec![
+            Part {
+                file: state_files::SAC,
+                learned: Learned::Yes,
+                part: &self.sac,
+            },
+            Part {
+                file: state_files::FLAT_REPLAY,
+                learned: Learned::No,
+                part: &self.replay,
+            },
+        ]
+    }
+
+    /// [`FlatLearner::parts`], to load into.
+    fn parts_mut(&mut self) -> Vec<Part<&mut dyn Persisted>> {
+        vec![
+            Part {
+                file: state_files::SAC,
+                learned: Learned::Yes,
+                part: &mut self.sac,
+            },
+            Part {
+                file: state_files::FLAT_REPLAY,
+                learned: Learned::No,
+                part: &mut self.replay,
+            },
+        ]
+    }
+
+    /// Every part's file of [`super::Trainer::state_files`], then the trainer's `counters`
+    /// and the RNG in [`state_files::LEARNER`].
     pub(super) fn state_files(
         &self,
         counters: Counters,
@@ -115,17 +151,14 @@ impl FlatLearner {
             counters,
             rng: RngState::of(&self.rng),
         })?;
-        Ok(vec![
-            (state_files::SAC, self.sac.state_bytes()?),
-            (state_files::FLAT_REPLAY, self.replay.to_bytes()),
-            (state_files::LEARNER, learner),
-        ])
+        let mut files = save_parts(self.parts(), &[Learned::Yes, Learned::No])?;
+        files.push((state_files::LEARNER, learner));
+        Ok(files)
     }
 
-    /// SAC's networks, targets, temperature and optimisers: what a round changes besides the
-    /// data (what [`FlatLearner::load_learned`] puts back).
+    /// What a round changes besides the data (what [`FlatLearner::load_learned`] puts back).
     pub(super) fn learned_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
-        Ok(vec![(state_files::SAC, self.sac.state_bytes()?)])
+        save_parts(self.parts(), &[Learned::Yes])
     }
 
     /// Loads what [`FlatLearner::learned_files`] wrote.
@@ -133,8 +166,7 @@ impl FlatLearner {
         &mut self,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<(), RestoreError> {
-        let sac = state_files::SAC;
-        (self.sac.load_state_bytes(&file(sac))).map_err(|cause| RestoreError { file: sac, cause })
+        load_parts(self.parts_mut(), &[Learned::Yes], file)
     }
 
     /// Loads what [`FlatLearner::state_files`] wrote; returns the trainer's counters.
@@ -142,13 +174,12 @@ impl FlatLearner {
         &mut self,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<Counters, RestoreError> {
-        let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
-        use state_files::*;
-        self.load_learned(file)?;
-        self.replay = ReplayBuffer::from_bytes(&file(FLAT_REPLAY), &self.replay.spec().clone())
-            .map_err(|e| at(FLAT_REPLAY)(AgentError::CorruptState(e.to_string())))?;
-        let saved: FlatState =
-            state::decode(&file(LEARNER), "learner state").map_err(at(LEARNER))?;
+        load_parts(self.parts_mut(), &[Learned::Yes, Learned::No], file)?;
+        let saved: FlatState = state::decode(&file(state_files::LEARNER), "learner state")
+            .map_err(|cause| RestoreError {
+                file: state_files::LEARNER,
+                cause,
+            })?;
         self.rng = saved.rng.restore();
         Ok(saved.counters)
     }

@@ -13,7 +13,7 @@ use csr_agent::gp_smoothing::GpTrainer;
 use csr_agent::networks;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
-use csr_agent::state::{self, RngState, TrainingRng};
+use csr_agent::state::{self, Persisted, RngState, TrainingRng};
 use csr_agent::td3::{ActionBounds, PolicyNet, Td3};
 use csr_config::{Config, IntrinsicReward, Method};
 use csr_protocol::Shapes;
@@ -23,7 +23,10 @@ use serde::{Deserialize, Serialize};
 
 use super::low_level::LowLevelLearner;
 use super::subgoal_learner::{SubgoalLearner, SubgoalWork};
-use super::{Counters, HighLevelSchedule, Progress, RestoreError, RoundReport, state_files};
+use super::{
+    Counters, HighLevelSchedule, Learned, Part, Progress, RestoreError, RoundReport, load_parts,
+    save_parts, state_files,
+};
 use crate::LearnerError;
 use crate::assembly::Episode;
 use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats, distance_left};
@@ -31,6 +34,41 @@ use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
 use crate::transitions::{HighLevelRule, Hindsight, push_high_level, push_low_level};
+
+/// The one list of the two-level trainer's saved parts, in the order a checkpoint writes
+/// them (`saved_parts!(two)` borrows them, `saved_parts!(two, mut)` to load into): each
+/// method's own part is there when its trainer has it.
+macro_rules! saved_parts {
+    ($two:expr $(, $mut:tt)?) => {{
+        use state_files::*;
+        let two = $two;
+        let (low, subgoals) = (& $($mut)? two.low, & $($mut)? two.subgoals);
+        [
+            Part::of(LOW_TD3, Learned::Yes, Some(& $($mut)? low.td3 as & $($mut)? dyn Persisted)),
+            Part::of(HIGH_TD3, Learned::Yes, Some(& $($mut)? subgoals.td3 as _)),
+            Part::of(REPRESENTATION, Learned::Yes, Some(& $($mut)? subgoals.representation as _)),
+            Part::of(RND, Learned::Yes, Some(& $($mut)? subgoals.rnd as _)),
+            Part::of(LOW_REPLAY, Learned::No, Some(& $($mut)? low.replay as _)),
+            Part::of(HIGH_REPLAY, Learned::No, Some(& $($mut)? subgoals.replay as _)),
+            Part::of(EPISODE_STORE, Learned::No, Some(& $($mut)? subgoals.store as _)),
+            Part::of(ADJACENCY, Learned::Yes, match & $($mut)? subgoals.adjacency {
+                Some(adjacency) => Some(adjacency as _),
+                None => None,
+            }),
+            Part::of(SUBGOAL_GP, Learned::Yes, match & $($mut)? subgoals.gp {
+                Some(gp) => Some(gp as _),
+                None => None,
+            }),
+            Part::of(ACTIVE_EXPLORATION, Learned::No, match & $($mut)? subgoals.active {
+                Some(active) => Some(active as _),
+                None => None,
+            }),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }};
+}
 
 /// Both levels and what they learn from.
 pub(super) struct TwoLevel {
@@ -337,31 +375,26 @@ impl TwoLevel {
         Ok(learner_only)
     }
 
-    /// The networks, targets, optimisers and update counts of both levels, the representation
-    /// and RND, and HRAC's adjacency network or HLPS's GP: what a round changes besides the
-    /// data, and what [`TwoLevel::load_learned`] puts back (a round with a non-finite loss is
-    /// rolled back to them).
-    pub(super) fn learned_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
-        let mut files = vec![
-            (state_files::LOW_TD3, self.low.td3.state_bytes()?),
-            (state_files::HIGH_TD3, self.subgoals.td3.state_bytes()?),
-            (
-                state_files::REPRESENTATION,
-                self.subgoals.representation.state_bytes()?,
-            ),
-            (state_files::RND, self.subgoals.rnd.state_bytes()?),
-        ];
-        if let Some(adjacency) = &self.subgoals.adjacency {
-            files.push((state_files::ADJACENCY, adjacency.state_bytes()?));
-        }
-        if let Some(gp) = &self.subgoals.gp {
-            files.push((state_files::SUBGOAL_GP, gp.state_bytes()?));
-        }
-        Ok(files)
+    /// Every saved part but [`state_files::LEARNER`], by file name, with whether an update
+    /// round changes it ([`Learned::Yes`]: the networks, targets, optimisers and update counts
+    /// that a round with a non-finite loss is rolled back to) or only the data does.
+    pub(super) fn parts(&self) -> Vec<Part<&dyn Persisted>> {
+        saved_parts!(self)
     }
 
-    /// Both levels' share of [`super::Trainer::state_files`], with the trainer's `counters`
-    /// in [`state_files::LEARNER`]: [`TwoLevel::learned_files`], the data and the schedules.
+    /// [`TwoLevel::parts`], to load into.
+    fn parts_mut(&mut self) -> Vec<Part<&mut dyn Persisted>> {
+        saved_parts!(self, mut)
+    }
+
+    /// The bytes of every [`Learned::Yes`] part: what [`TwoLevel::load_learned`] puts back.
+    pub(super) fn learned_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        save_parts(self.parts(), &[Learned::Yes])
+    }
+
+    /// Both levels' share of [`super::Trainer::state_files`]: every part of
+    /// [`TwoLevel::parts`], then the trainer's `counters`, the schedule, the RNGs and the
+    /// visit counts in [`state_files::LEARNER`].
     pub(super) fn state_files(
         &self,
         counters: Counters,
@@ -375,106 +408,53 @@ impl TwoLevel {
             subgoal_stats: self.subgoals.subgoal_stats.clone(),
             goal_tally: self.subgoals.maze_probe.as_ref().map(|p| p.tally().clone()),
         })?;
-        let mut files = self.learned_files()?;
-        // The method's own file goes last (`state_files::of`).
-        let own = files.split_off(4);
-        files.extend([
-            (state_files::LOW_REPLAY, self.low.replay.to_bytes()),
-            (state_files::HIGH_REPLAY, self.subgoals.replay.to_bytes()),
-            (
-                state_files::EPISODE_STORE,
-                self.subgoals.store.state_bytes()?,
-            ),
-            (state_files::LEARNER, learner),
-        ]);
-        files.extend(own);
-        if let Some(active) = &self.subgoals.active {
-            files.push((state_files::ACTIVE_EXPLORATION, active.state_bytes()?));
-        }
+        let mut files = save_parts(self.parts(), &[Learned::Yes, Learned::No])?;
+        files.push((state_files::LEARNER, learner));
         Ok(files)
     }
 
-    /// Loads what [`TwoLevel::learned_files`] wrote, and hands each side what it keeps of the
+    /// Loads the parts of `which` from `file`, then hands each side what it keeps of the
     /// other (the low level's subgoal encoder, the correction's copy of the low policy).
-    pub(super) fn load_learned(
+    fn load_parts(
         &mut self,
-        config: &Config,
+        which: &[Learned],
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<(), RestoreError> {
-        let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
-        use state_files::*;
-        self.low
-            .td3
-            .load_state_bytes(&file(LOW_TD3))
-            .map_err(at(LOW_TD3))?;
-        self.subgoals
-            .td3
-            .load_state_bytes(&file(HIGH_TD3))
-            .map_err(at(HIGH_TD3))?;
-        self.subgoals
-            .representation
-            .load_state_bytes(&file(REPRESENTATION))
-            .map_err(at(REPRESENTATION))?;
-        self.subgoals
-            .rnd
-            .load_state_bytes(&file(RND))
-            .map_err(at(RND))?;
-        if let Some(adjacency) = &mut self.subgoals.adjacency {
-            adjacency
-                .load_state_bytes(&file(ADJACENCY))
-                .map_err(at(ADJACENCY))?;
-        }
-        if let Some(gp) = &mut self.subgoals.gp {
-            *gp = GpTrainer::from_state_bytes(&config.hlps, &file(SUBGOAL_GP))
-                .map_err(at(SUBGOAL_GP))?;
-        }
+        load_parts(self.parts_mut(), which, file)?;
         self.low.subgoals = self.subgoals.subgoal_encoder();
         if let Some((_, low_policy)) = &mut self.subgoals.correction {
-            *low_policy = low_policy_copy(&self.low.td3).map_err(at(LOW_TD3))?;
+            *low_policy = low_policy_copy(&self.low.td3).map_err(|cause| RestoreError {
+                file: state_files::LOW_TD3,
+                cause,
+            })?;
         }
         Ok(())
+    }
+
+    /// Loads what [`TwoLevel::learned_files`] wrote.
+    pub(super) fn load_learned(
+        &mut self,
+        file: &mut impl FnMut(&'static str) -> Vec<u8>,
+    ) -> Result<(), RestoreError> {
+        self.load_parts(&[Learned::Yes], file)
     }
 
     /// Loads what [`TwoLevel::state_files`] wrote; returns the trainer's counters.
     pub(super) fn load_state(
         &mut self,
-        config: &Config,
-        shapes: &Shapes,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<Counters, RestoreError> {
-        let at = |file: &'static str| move |cause: AgentError| RestoreError { file, cause };
-        let replay = |bytes: Vec<u8>, spec: &ReplaySpec| {
-            ReplayBuffer::from_bytes(&bytes, spec)
-                .map_err(|e| AgentError::CorruptState(e.to_string()))
+        self.load_parts(&[Learned::Yes, Learned::No], file)?;
+        let at = |cause: AgentError| RestoreError {
+            file: state_files::LEARNER,
+            cause,
         };
-        use state_files::*;
-        self.load_learned(config, file)?;
-        if let Some(active) = &mut self.subgoals.active {
-            *active = ActiveExploration::from_state_bytes(
-                &file(ACTIVE_EXPLORATION),
-                shapes.subgoal_dim,
-                config.exploration.count_cell_size,
-                config.hess.success_window_episodes,
-            )
-            .map_err(at(ACTIVE_EXPLORATION))?;
-        }
-        self.low.replay =
-            replay(file(LOW_REPLAY), &self.low.replay.spec().clone()).map_err(at(LOW_REPLAY))?;
-        self.subgoals.replay = replay(file(HIGH_REPLAY), &self.subgoals.replay.spec().clone())
-            .map_err(at(HIGH_REPLAY))?;
-        self.subgoals.store = EpisodeStore::from_state_bytes(
-            &file(EPISODE_STORE),
-            shapes.obs_dim,
-            shapes.action_dim,
-            config.learner.episode_store_episodes,
-        )
-        .map_err(at(EPISODE_STORE))?;
         let saved: LearnerState =
-            state::decode(&file(LEARNER), "learner state").map_err(at(LEARNER))?;
+            state::decode(&file(state_files::LEARNER), "learner state").map_err(at)?;
         let (dim, cell_size) = (self.subgoals.counts.dim(), self.subgoals.counts.cell_size());
         let cells_fit = saved.counts.cells.iter().all(|(cell, _)| cell.len() == dim);
         if (saved.counts.dim, saved.counts.cell_size) != (dim, cell_size) || !cells_fit {
-            return Err(at(LEARNER)(AgentError::CorruptState(format!(
+            return Err(at(AgentError::CorruptState(format!(
                 "visit counts over {} dimensions with cells of {}, expected {dim} and {cell_size}",
                 saved.counts.dim, saved.counts.cell_size
             ))));
