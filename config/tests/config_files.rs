@@ -375,6 +375,55 @@ fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
 }
 
 #[test]
+fn every_task_carries_antmaze_us_departures() {
+    let u: toml::Table = toml::from_str(
+        &Config::load(configs_dir().join("antmaze-u.toml"))
+            .unwrap()
+            .to_toml_string(),
+    )
+    .unwrap();
+    let departures: Vec<(String, String)> = assignments(&antmaze_u_text())
+        .into_iter()
+        .filter(|(_, _, comment)| comment.starts_with("departure"))
+        .map(|(section, key, _)| (section, key))
+        .collect();
+    assert_eq!(departures.len(), 8, "{departures:?}");
+    // Hindsight goals need a maze (`csr train` refuses them elsewhere), and the segment cost
+    // is HER's form of the reward: both stay off on the cheetah and the reacher.
+    let maze_only = ["hindsight_goals", "segment_cost"];
+    for (task, maze) in [
+        ("antmaze-s", true),
+        ("antmaze-w", true),
+        ("ant-fourrooms", true),
+        ("antpush", true),
+        ("halfcheetah-hurdle", false),
+        ("reacher3d", false),
+    ] {
+        let path = configs_dir().join(format!("{task}.toml"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let config: toml::Table =
+            toml::from_str(&Config::load(&path).unwrap().to_toml_string()).unwrap();
+        let marked = assignments(&text);
+        for (section, key) in &departures {
+            let carried = maze || !maze_only.contains(&key.as_str());
+            let value = &config[section.as_str()][key.as_str()];
+            assert_eq!(
+                value == &u[section.as_str()][key.as_str()],
+                carried,
+                "{task}: {section}.{key} = {value}"
+            );
+            let is_marked = marked.iter().any(|(s, k, comment)| {
+                (s, k) == (section, key) && comment.starts_with("departure")
+            });
+            assert_eq!(
+                is_marked, carried,
+                "{task}: {section}.{key} marked `departure`"
+            );
+        }
+    }
+}
+
+#[test]
 fn a_method_holds_the_sections_to_its_own_terms() {
     let lesson = || {
         std::fs::read_to_string(configs_dir().join("baselines/pointmaze-u-lesson.toml")).unwrap()
