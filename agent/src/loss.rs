@@ -12,7 +12,7 @@
 
 use burn::tensor::Tensor;
 
-use csr_config::DynamicsGradient;
+use csr_config::{CriticLoss, DynamicsGradient};
 
 use crate::representation::{Latent, LatentDynamics};
 
@@ -38,6 +38,25 @@ fn log_sum_exp(x: Tensor<2>) -> Tensor<1> {
     let max = x.clone().max_dim(1).detach();
     let shifted = (x - max.clone()).exp().sum_dim(1).log();
     (shifted + max).squeeze_dim(1)
+}
+
+/// A TD3 critic's regression loss on its TD errors `q - y`, averaged over the batch: the
+/// squared error (TD3) or Huber's with delta 1 (`td3.high_critic_loss`).
+///
+/// # Shapes
+/// - `q`, `y`: `[batch, 1]`
+/// - output: `[1]`
+pub fn critic_regression(q: Tensor<2>, y: Tensor<2>, loss: CriticLoss) -> Tensor<1> {
+    let error = q - y;
+    match loss {
+        CriticLoss::Mse => error.square().mean(),
+        CriticLoss::Huber => {
+            // 0.5 min(|d|, 1)^2 + (|d| - min(|d|, 1)): d^2 / 2 inside, |d| - 1/2 beyond.
+            let size = error.abs();
+            let inside = size.clone().clamp_max(1.0);
+            (inside.clone().square() * 0.5 + (size - inside)).mean()
+        }
+    }
 }
 
 /// Reconstruction loss `L_rec`, eq. (4) (section IV-A):

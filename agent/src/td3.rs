@@ -15,7 +15,7 @@ pub use policy::{PolicyNet, PolicySpec};
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
-use csr_config::Td3Config;
+use csr_config::{CriticLoss, TargetNoise, Td3Config};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::adam::FusedAdam;
 use crate::nn::polyak_update;
 use crate::state::{self, Persisted, RngState, TrainingRng};
-use crate::{AgentError, weights};
+use crate::{AgentError, loss, weights};
 
 /// One minibatch of transitions, row-major f32 slices as the learner's replay stores them.
 /// Actions are in environment units (they are normalised with the [`ActionBounds`] inside).
@@ -79,7 +79,8 @@ pub type ActorTerm<'a> = &'a dyn Fn(Tensor<2>) -> Result<Tensor<1>, AgentError>;
 /// What one [`Td3::update`] measured (cleanrl's `losses/*` metrics).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Td3Losses {
-    /// `mse(Q1, y) + mse(Q2, y)`.
+    /// `L(Q1, y) + L(Q2, y)`, L the critic regression ([`crate::loss::critic_regression`]:
+    /// the mean squared error, or Huber's).
     pub critic_loss: f32,
     /// `-mean(Q1(s, mu(s)))` plus any extra term ([`Td3::update_with_actor_term`]), on the
     /// updates that also step the actor.
@@ -108,6 +109,10 @@ pub struct Td3 {
     updates: u64,
     /// Coefficient of `E[u^2]` in the actor loss, `u` the pre-tanh actions (0: plain TD3).
     pre_tanh_penalty: f32,
+    /// The critics' loss on their TD errors.
+    critic_loss: CriticLoss,
+    /// The units of `policy_noise` and `noise_clip`.
+    target_noise: TargetNoise,
     backend: crate::device::Backend,
 }
 
@@ -147,6 +152,8 @@ impl Td3 {
             rng: TrainingRng::seed_from_u64(seed),
             updates: 0,
             pre_tanh_penalty: 0.0,
+            critic_loss: CriticLoss::Mse,
+            target_noise: TargetNoise::Bound,
             backend,
         }
     }
@@ -157,6 +164,14 @@ impl Td3 {
     /// whatever the critic says; the penalty's gradient `2 penalty u` does not vanish.
     pub fn with_pre_tanh_penalty(mut self, penalty: f32) -> Self {
         self.pre_tanh_penalty = penalty;
+        self
+    }
+
+    /// The same learner with its critics regressed by `loss` ([`loss::critic_regression`])
+    /// and its target-policy smoothing noise in `units` (`td3.high_critic_loss` and
+    /// `td3.high_target_noise` for the high level; TD3's `mse` and `bound` otherwise).
+    pub fn with_critic_targets(mut self, loss: CriticLoss, units: TargetNoise) -> Self {
+        (self.critic_loss, self.target_noise) = (loss, units);
         self
     }
 
@@ -212,6 +227,7 @@ impl Td3 {
     ) -> Result<Td3Losses, AgentError> {
         let (od, ad, n) = (self.spec.obs_dim, self.spec.bounds.dim(), batch.len());
         batch.check(od, ad)?;
+        let noise = self.smoothing_noise(n);
         let cfg = &self.config;
 
         // ---- batch -> tensors (actions to normalised units) ----
@@ -223,12 +239,6 @@ impl Td3 {
         let not_done = (self.tensor(batch.done, n, 1).inner() - 1.0) * -1.0;
 
         // ---- targets: y = r + gamma (1 - d) min_i Q'_i(s', clip(mu'(s') + clip(eps))) ----
-        let noise: Vec<f32> = (0..n * ad)
-            .map(|_| {
-                let e: f32 = self.rng.sample(StandardNormal);
-                (e * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
-            })
-            .collect();
         let noise = self.tensor(&noise, n, ad).inner();
         let next_action = (self.actor_target.forward(next_obs.clone()) + noise).clamp(-1.0, 1.0);
         let (q1_next, q2_next) = self.critic_target.forward(next_obs, next_action);
@@ -238,7 +248,8 @@ impl Td3 {
         // ---- critic loss and step ----
         let (q1, q2) = self.critic.forward(obs.clone(), action);
         let q_mean = q1.clone().mean();
-        let critic_loss = (q1 - y.clone()).square().mean() + (q2 - y).square().mean();
+        let critic_loss = loss::critic_regression(q1, y.clone(), self.critic_loss)
+            + loss::critic_regression(q2, y, self.critic_loss);
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
         let critic = take_module(&mut self.critic, &self.critic_target);
         self.critic = self.critic_optim.step(cfg.critic_lr, critic, grads);
@@ -274,6 +285,25 @@ impl Td3 {
             actor_term: actor_term_value,
             q_mean: scalar(q_mean),
         })
+    }
+
+    /// Target-policy smoothing noise for `rows` actions, row-major, in normalised units:
+    /// `clip(N(0, policy_noise^2), -noise_clip, noise_clip)`, both in units of the bound or,
+    /// with [`TargetNoise::Absolute`], of the action space (divided by each half-range).
+    fn smoothing_noise(&mut self, rows: usize) -> Vec<f32> {
+        let (cfg, scale) = (&self.config, &self.spec.bounds.scale);
+        let mut noise = Vec::with_capacity(rows * scale.len());
+        for _ in 0..rows {
+            for half_range in scale {
+                let e: f32 = self.rng.sample(StandardNormal);
+                let e = (e * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip);
+                noise.push(match self.target_noise {
+                    TargetNoise::Bound => e,
+                    TargetNoise::Absolute => e / half_range,
+                });
+            }
+        }
+        noise
     }
 
     /// The actor's weights as bytes for [`PolicyNet::from_bytes`] (broadcast to actors).
@@ -352,4 +382,37 @@ fn take_module<M: Module>(module: &mut M, stand_in: &M) -> M {
 
 fn scalar(t: Tensor<1>) -> f32 {
     t.into_scalar::<f32>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn absolute_smoothing_noise_is_the_bound_units_noise_over_the_half_range() {
+        let config = Td3Config {
+            hidden: 8,
+            ..Td3Config::default()
+        };
+        let bounds = ActionBounds::symmetric(2, 10.0);
+        let td3 = || {
+            Td3::new(
+                3,
+                bounds.clone(),
+                &config,
+                crate::device::Backend::default(),
+                7,
+            )
+        };
+        let mut bound = td3();
+        let mut absolute = td3().with_critic_targets(CriticLoss::Mse, TargetNoise::Absolute);
+        let (bound, absolute) = (bound.smoothing_noise(500), absolute.smoothing_noise(500));
+        let largest = |v: &[f32]| v.iter().fold(0.0_f32, |m, e| m.max(e.abs()));
+        // policy_noise 0.2 clipped at 0.5: of the bound (5 in action units), or 0.5 itself
+        assert!(largest(&bound) <= 0.5 && largest(&bound) > 0.45);
+        assert!(largest(&absolute) <= 0.05 && largest(&absolute) > 0.045);
+        for (b, a) in bound.iter().zip(&absolute) {
+            assert!((a * 10.0 - b).abs() < 1e-6);
+        }
+    }
 }

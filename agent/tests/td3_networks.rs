@@ -2,9 +2,10 @@
 
 use csr_agent::AgentError;
 use csr_agent::device::Backend;
+use csr_agent::loss::critic_regression;
 use csr_agent::state::Persisted;
 use csr_agent::td3::{ActionBounds, Actor, Batch, PolicyNet, PolicySpec, Td3, TwinCritic};
-use csr_config::Td3Config;
+use csr_config::{CriticLoss, Td3Config};
 
 use burn::tensor::{Distribution, Tensor};
 
@@ -320,4 +321,26 @@ fn with_discount_sets_the_gamma_of_the_targets() {
         (config_gamma - 10.0).abs() < 1.5,
         "gamma 0.9: Q {config_gamma}, expected 10"
     );
+}
+
+#[test]
+fn the_critic_regression_is_the_mean_squared_or_huber_error() {
+    let device = Backend::Flex.device();
+    let column = |v: &[f32]| {
+        Tensor::<2>::from_data(
+            burn::tensor::TensorData::new(v.to_vec(), [v.len(), 1]),
+            &device,
+        )
+    };
+    let (q, y) = (
+        column(&[-2.0, -0.5, 0.0, 0.5, 3.0]),
+        column(&[0.0, 0.0, 0.0, 0.0, 0.0]),
+    );
+    let value = |loss| {
+        let t = critic_regression(q.clone(), y.clone(), loss);
+        t.into_data().try_to_vec::<f32>().unwrap()[0]
+    };
+    // (4 + 0.25 + 0 + 0.25 + 9) / 5 and (1.5 + 0.125 + 0 + 0.125 + 2.5) / 5
+    assert!((value(CriticLoss::Mse) - 2.7).abs() < 1e-6);
+    assert!((value(CriticLoss::Huber) - 0.85).abs() < 1e-6);
 }

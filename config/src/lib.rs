@@ -39,10 +39,10 @@ use serde::{Deserialize, Serialize};
 
 pub use error::ConfigError;
 pub use sections::{
-    AdjacencyConfig, CountBound, CountCandidates, CountStaleness, DynamicsGradient,
+    AdjacencyConfig, CountBound, CountCandidates, CountStaleness, CriticLoss, DynamicsGradient,
     ExplorationConfig, HessConfig, HierarchyConfig, HlpsConfig, IntrinsicReward, LearnerConfig,
-    Method, RepresentationConfig, SacConfig, StabilitySampling, SubgoalSpace, TaskConfig,
-    Td3Config,
+    Method, RepresentationConfig, SacConfig, StabilitySampling, SubgoalSpace, TargetNoise,
+    TaskConfig, Td3Config,
 };
 
 /// The version of the config schema that this crate reads.

@@ -120,6 +120,34 @@ pub struct Td3Config {
     /// the paper; 0 is plain TD3). A high-level actor whose subgoals have reached the bound
     /// sits on tanh's flat tail and gets no gradient from the critic any more.
     pub high_pre_tanh_penalty: f32,
+    /// The high level's critic loss on its TD errors: `mse` (TD3, the paper) or `huber`
+    /// (smooth L1 with delta 1, as HIRO's, HRAC's and HIGL's code).
+    pub high_critic_loss: CriticLoss,
+    /// The units of the high level's `policy_noise` and `noise_clip`: `bound` (fractions of
+    /// `hierarchy.subgoal_range`, as the low level's are of its action range) or `absolute`
+    /// (subgoal-space units, as HIGL's and HRAC's code: 0.2 and 0.5 for a bound of 10).
+    pub high_target_noise: TargetNoise,
+}
+
+/// A critic's regression loss on its TD errors `d = Q - y` (`td3.high_critic_loss`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CriticLoss {
+    /// `d^2` (TD3).
+    Mse,
+    /// `d^2 / 2` where `|d| <= 1`, `|d| - 1/2` beyond (smooth L1): a large error pulls with a
+    /// bounded gradient.
+    Huber,
+}
+
+/// The units of target-policy smoothing noise (`td3.high_target_noise`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetNoise {
+    /// Fractions of the action bound (TD3's normalised actions).
+    Bound,
+    /// The action space's own units, whatever its bound.
+    Absolute,
 }
 
 impl Default for Td3Config {
@@ -143,6 +171,8 @@ impl Default for Td3Config {
             high_updates_per_step: 0.1,
             warmup_steps: 5_000,
             high_pre_tanh_penalty: 0.0,
+            high_critic_loss: CriticLoss::Mse,
+            high_target_noise: TargetNoise::Bound,
         }
     }
 }

@@ -145,7 +145,8 @@ impl TwoLevel {
                 backend,
                 seed + 1,
             )
-            .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty),
+            .with_pre_tanh_penalty(config.td3.high_pre_tanh_penalty)
+            .with_critic_targets(config.td3.high_critic_loss, config.td3.high_target_noise),
             batch: Batch::new(&high_spec),
             replay: ReplayBuffer::new(high_spec),
             representation,
