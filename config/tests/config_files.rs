@@ -310,10 +310,15 @@ fn assignments(text: &str) -> Vec<(String, String, String)> {
     found
 }
 
+/// The config file `name` of `configs/` as loaded, every key resolved, as a TOML table.
+fn resolved(name: &str) -> toml::Table {
+    let config = Config::load(configs_dir().join(name)).unwrap_or_else(|e| panic!("{e}"));
+    toml::from_str(&config.to_toml_string()).unwrap()
+}
+
 #[test]
 fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
-    let csr = Config::load(configs_dir().join("antmaze-u.toml")).unwrap();
-    let csr: toml::Table = toml::from_str(&csr.to_toml_string()).unwrap();
+    let csr = resolved("antmaze-u.toml");
     let csr_text = antmaze_u_text();
     let csr_keys: Vec<(String, String)> = assignments(&csr_text)
         .into_iter()
@@ -330,14 +335,14 @@ fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
         ("hlps", &["lesson", "hlps"]),
         ("hrac", &["hrac"]),
     ] {
-        let path = configs_dir().join(format!("baselines/antmaze-u-{method}.toml"));
-        let marked: Vec<(String, String)> = assignments(&std::fs::read_to_string(&path).unwrap())
+        let name = format!("baselines/antmaze-u-{method}.toml");
+        let text = std::fs::read_to_string(configs_dir().join(&name)).unwrap();
+        let marked: Vec<(String, String)> = assignments(&text)
             .into_iter()
             .filter(|(_, _, comment)| tags.iter().any(|t| comment.starts_with(&format!("{t}:"))))
             .map(|(section, key, _)| (section, key))
             .collect();
-        let baseline: toml::Table =
-            toml::from_str(&Config::load(&path).unwrap().to_toml_string()).unwrap();
+        let baseline = resolved(&name);
         for (section, values) in &baseline {
             let Some(values) = values.as_table() else {
                 let same = csr.get(section) == Some(values);
@@ -367,8 +372,7 @@ fn antmaze_u_baselines_differ_from_csrs_config_only_in_their_marked_lines() {
         }
     }
     // The flat SAC shares the task, the evaluation and the run's schedules.
-    let sac = Config::load(configs_dir().join("baselines/antmaze-u-sac.toml")).unwrap();
-    let sac: toml::Table = toml::from_str(&sac.to_toml_string()).unwrap();
+    let sac = resolved("baselines/antmaze-u-sac.toml");
     for section in ["task", "learner"] {
         assert_eq!(sac[section], csr[section], "sac: [{section}]");
     }
@@ -399,10 +403,9 @@ fn every_task_carries_antmaze_us_departures() {
         ("halfcheetah-hurdle", false),
         ("reacher3d", false),
     ] {
-        let path = configs_dir().join(format!("{task}.toml"));
-        let text = std::fs::read_to_string(&path).unwrap();
-        let config: toml::Table =
-            toml::from_str(&Config::load(&path).unwrap().to_toml_string()).unwrap();
+        let name = format!("{task}.toml");
+        let text = std::fs::read_to_string(configs_dir().join(&name)).unwrap();
+        let config = resolved(&name);
         let marked = assignments(&text);
         for (section, key) in &departures {
             let carried = maze || !maze_only.contains(&key.as_str());

@@ -391,8 +391,8 @@ impl Trainer {
     /// representation and RND with their optimisers, targets and RNGs, both replay buffers, the
     /// episode store, the visit counts, the rate limiter's ledger, the high-level schedule, the
     /// trainer's RNG and its counters, and HRAC's adjacency network and graph; for the flat
-    /// agent SAC, its replay, its RNG and the counters ([`Trainer::state_file_names`] lists the files of
-    /// a method). Not saved: the subgoal statistics gathered since the last representation
+    /// agent SAC, its replay, its RNG and the counters ([`Trainer::state_file_names`] lists
+    /// the files of a method). Not saved: the subgoal statistics gathered since the last representation
     /// round (diagnostics only; they start again at a resume).
     pub fn state_files(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         let counters = Counters {
@@ -484,6 +484,11 @@ pub(crate) enum Learned {
     Yes,
     /// Data (replays, the episode store, exploration's tallies), kept by a rollback.
     No,
+}
+
+impl Learned {
+    /// Both kinds: every part (a checkpoint, a resume).
+    pub(crate) const EITHER: &[Learned] = &[Learned::Yes, Learned::No];
 }
 
 /// One part of a trainer's state that a checkpoint keeps as the file `file` ([`state_files`]).

@@ -151,7 +151,7 @@ impl FlatLearner {
             counters,
             rng: RngState::of(&self.rng),
         })?;
-        let mut files = save_parts(self.parts(), &[Learned::Yes, Learned::No])?;
+        let mut files = save_parts(self.parts(), Learned::EITHER)?;
         files.push((state_files::LEARNER, learner));
         Ok(files)
     }
@@ -174,7 +174,7 @@ impl FlatLearner {
         &mut self,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<Counters, RestoreError> {
-        load_parts(self.parts_mut(), &[Learned::Yes, Learned::No], file)?;
+        load_parts(self.parts_mut(), Learned::EITHER, file)?;
         let saved: FlatState = state::decode(&file(state_files::LEARNER), "learner state")
             .map_err(|cause| RestoreError {
                 file: state_files::LEARNER,

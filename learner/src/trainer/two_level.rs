@@ -409,7 +409,7 @@ impl TwoLevel {
             subgoal_stats: self.subgoals.subgoal_stats.clone(),
             goal_tally: self.subgoals.maze_probe.as_ref().map(|p| p.tally().clone()),
         })?;
-        let mut files = save_parts(self.parts(), &[Learned::Yes, Learned::No])?;
+        let mut files = save_parts(self.parts(), Learned::EITHER)?;
         files.push((state_files::LEARNER, learner));
         Ok(files)
     }
@@ -445,7 +445,7 @@ impl TwoLevel {
         &mut self,
         file: &mut impl FnMut(&'static str) -> Vec<u8>,
     ) -> Result<Counters, RestoreError> {
-        self.load_parts(&[Learned::Yes, Learned::No], file)?;
+        self.load_parts(Learned::EITHER, file)?;
         let at = |cause: AgentError| RestoreError {
             file: state_files::LEARNER,
             cause,
