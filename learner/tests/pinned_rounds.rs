@@ -1,17 +1,24 @@
-//! The losses of one short seeded CSR run through the [`Trainer`], pinned: both TD3 levels,
-//! the representation, RND, the counts and HIRO's correction, on the two update threads. They
-//! were computed by the code before the trainer was split into a two-level and a flat agent
-//! (commit 5c7b50e, 2026-12-17), so any change to what CSR's learner computes moves them. A
-//! file of its own: burn seeds its initialisation per device, so models built by tests on
-//! other threads of the same process would draw from the same generator.
+//! The losses of one short seeded run of each method through the [`Trainer`], pinned. CSR's:
+//! both TD3 levels, the representation, RND, the counts and HIRO's correction, on the two
+//! update threads, computed by the code before the trainer was split into a two-level and a
+//! flat agent (commit 5c7b50e, 2026-12-17). The baselines': the sum of each loss and
+//! diagnostic over the run, computed by the code before the method seam (commit 5b225fd,
+//! 2026-12-25). Any change to what a method's learner computes moves them.
+//!
+//! burn seeds its initialisation per device, so models built by tests on other threads of the
+//! same process would draw from the same generator: the tests take [`SERIAL`] first.
 
 use csr_agent::device::Backend;
-use csr_config::Config;
+use csr_config::{Config, Method, SubgoalSpace};
 use csr_learner::assembly::Episode;
 use csr_learner::trainer::Trainer;
 use csr_protocol::{HighLevelDecision, Shapes};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use std::sync::Mutex;
+
+/// Held by each test while it builds and trains models (see the module's doc).
+static SERIAL: Mutex<()> = Mutex::new(());
 
 const STEPS: usize = 60;
 const H: usize = 20;
@@ -85,6 +92,34 @@ fn config() -> (Config, Shapes) {
         subgoal_dim: 2,
     };
     (config, shapes)
+}
+
+/// Six episodes (`episode` of 0 to 5) each followed by an update round: every round's
+/// `losses/...` and `diagnostics/...` in the order the trainer reports them, and the CRC-32 of
+/// the checkpoint's `learner.state` at the end.
+fn run(
+    config: &Config,
+    shapes: Shapes,
+    episode: fn(u64) -> Episode,
+) -> (Vec<(&'static str, f32)>, u32) {
+    let _serial = SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut trainer = Trainer::new(config, shapes, Backend::Flex).unwrap();
+    let mut got = Vec::new();
+    for id in 0..6 {
+        trainer.ingest(&episode(id)).unwrap();
+        let report = trainer.train_round().unwrap();
+        got.extend(report.losses.iter().chain(&report.diagnostics).copied());
+    }
+    let learner_state = trainer
+        .state_files()
+        .unwrap()
+        .into_iter()
+        .find(|(name, _)| *name == csr_learner::trainer::state_files::LEARNER)
+        .unwrap()
+        .1;
+    (got, crc32fast::hash(&learner_state))
 }
 
 /// Every round's `losses/...` and `diagnostics/...`, in the order the trainer reports them,
@@ -181,21 +216,7 @@ fn a_seeded_csr_run_computes_the_pinned_losses() {
         ("high_intrinsic_reward", 0.5799999),
     ];
     let (config, shapes) = config();
-    let mut trainer = Trainer::new(&config, shapes, Backend::Flex).unwrap();
-    let mut got = Vec::new();
-    for id in 0..6 {
-        trainer.ingest(&episode(id)).unwrap();
-        let report = trainer.train_round().unwrap();
-        got.extend(report.losses.iter().chain(&report.diagnostics).copied());
-    }
-    let learner_state = trainer
-        .state_files()
-        .unwrap()
-        .into_iter()
-        .find(|(name, _)| *name == csr_learner::trainer::state_files::LEARNER)
-        .unwrap()
-        .1;
-    let crc = crc32fast::hash(&learner_state);
+    let (got, crc) = run(&config, shapes, episode);
     let listing: String = got
         .iter()
         .map(|(key, value)| format!("        ({key:?}, {value:?}),\n"))
@@ -213,4 +234,224 @@ fn a_seeded_csr_run_computes_the_pinned_losses() {
             "{key}: {g} against pinned {e}; got:\n{listing}"
         );
     }
+}
+
+/// [`config`] as `method`, with the switches its validation asks for and its own rounds due
+/// within the six episodes.
+fn baseline(method: Method) -> (Config, Shapes) {
+    let (mut config, mut shapes) = config();
+    config.method = method;
+    let r = &mut config.representation;
+    match method {
+        Method::Lesson | Method::Hess | Method::Hlps => {
+            (r.rec_coef, r.dyn_coef, r.nce_coef) = (0.0, 0.0, 0.0);
+            r.slowness_coef = 1.0;
+            r.stb_coef = if method == Method::Hess { 0.001 } else { 0.0 };
+        }
+        Method::Hrac => r.subgoal_space = SubgoalSpace::Xy,
+        Method::Csr | Method::Sac => {}
+    }
+    (config.exploration.rnd, config.exploration.count) = (false, false);
+    config.hess.novelty_every_episodes = 2;
+    config.hess.potential_after_episodes = 3;
+    config.hess.late_stability_after_episodes = 3;
+    config.hess.success_window_episodes = 2;
+    config.hlps.gp_every_episodes = 3;
+    config.hlps.gp_updates_per_round = 4;
+    config.hlps.gp_batch_size = 6;
+    config.adjacency.update_every_episodes = 2;
+    config.adjacency.updates_per_round = 5;
+    (config.adjacency.hidden, config.adjacency.embedding_dim) = (16, 8);
+    if method == Method::Hlps {
+        config.hierarchy.off_policy_correction = false;
+    }
+    if method == Method::Sac {
+        config.hierarchy.off_policy_correction = false;
+        (
+            config.sac.hidden,
+            config.sac.batch_size,
+            config.sac.warmup_steps,
+        ) = (16, 16, 0);
+        shapes.subgoal_dim = 0;
+    }
+    (config, shapes)
+}
+
+/// [`episode`] for HESS: every decision explored from the candidate (1, 1).
+fn explored_episode(id: u64) -> Episode {
+    let mut episode = episode(id);
+    for decision in &mut episode.high_level {
+        (decision.by_count, decision.candidate) = (true, vec![1.0, 1.0]);
+    }
+    episode
+}
+
+/// [`episode`] for SAC: no subgoals, and a success on the last step.
+fn flat_episode(id: u64) -> Episode {
+    let mut episode = episode(id);
+    episode.subgoals.clear();
+    episode.high_level.clear();
+    episode.rewards[STEPS - 1] = 1.0;
+    (episode.terminated, episode.truncated) = (true, false);
+    episode
+}
+
+/// Each key of `got` in the order it first appears, with its count and its sum.
+fn sums(got: &[(&'static str, f32)]) -> Vec<(&'static str, usize, f64)> {
+    let mut sums: Vec<(&'static str, usize, f64)> = Vec::new();
+    for &(key, value) in got {
+        match sums.iter_mut().find(|(k, _, _)| *k == key) {
+            Some((_, n, sum)) => (*n, *sum) = (*n + 1, *sum + f64::from(value)),
+            None => sums.push((key, 1, f64::from(value))),
+        }
+    }
+    sums
+}
+
+/// Per baseline: the CRC-32 of `learner.state` and each key's count and sum over the run.
+type Pinned = (Method, u32, &'static [(&'static str, usize, f64)]);
+
+#[test]
+fn a_seeded_run_of_each_baseline_computes_its_pinned_sums() {
+    let pinned: &[Pinned] = &[
+        (
+            Method::Lesson,
+            412338274,
+            &[
+                ("low_critic_loss", 6, 10.988277047872543),
+                ("low_actor_loss", 6, 10.851066410541534),
+                ("low_q_values", 6, -10.851304531097412),
+                ("high_relabelled_fraction", 6, 5.552083313465118),
+                ("high_critic_loss", 6, 2.483743667602539),
+                ("high_actor_loss", 6, -1.5465341359376907),
+                ("high_q_values", 6, 1.511251151561737),
+                ("slowness_loss", 3, 2.8553548455238342),
+                ("repr_loss", 3, 2.8553548455238342),
+                ("subgoal_reach_rate", 3, 0.0),
+                ("subgoal_explored_share", 3, 1.0000000298023224),
+                ("subgoal_on_bound", 3, 0.0),
+                ("subgoal_offset", 3, 25.74958848953247),
+                ("subgoal_distance_left", 3, 25.9257869720459),
+                ("high_external_reward", 3, 0.3333333432674408),
+                ("high_intrinsic_reward", 3, 1.739999771118164),
+            ],
+        ),
+        (
+            Method::Hrac,
+            3827083409,
+            &[
+                ("low_critic_loss", 6, 16.082307755947113),
+                ("low_actor_loss", 6, 11.524865746498108),
+                ("low_q_values", 6, -11.60626232624054),
+                ("high_relabelled_fraction", 6, 5.687499940395355),
+                ("high_critic_loss", 6, 2.658107876777649),
+                ("high_actor_loss", 6, -1.561041995882988),
+                ("high_q_values", 6, 1.5311949402093887),
+                ("adjacency_loss", 3, 0.6978802531957626),
+                ("adjacency_adjacent_fraction", 3, 0.9718749821186066),
+                ("adjacency_cells", 3, 204.0),
+                ("adjacency_edges", 3, 1881.0),
+                ("subgoal_reach_rate", 3, 0.0),
+                ("subgoal_explored_share", 3, 1.0000000298023224),
+                ("subgoal_on_bound", 3, 0.0),
+                ("subgoal_offset", 3, 25.74958848953247),
+                ("subgoal_distance_left", 3, 25.165730953216553),
+                ("high_external_reward", 3, 0.3333333432674408),
+                ("high_intrinsic_reward", 3, 1.739999771118164),
+                ("high_adjacency_penalty", 4, 0.0),
+            ],
+        ),
+        (
+            Method::Hess,
+            1445508303,
+            &[
+                ("low_critic_loss", 6, 10.988728314638138),
+                ("low_actor_loss", 6, 10.851000368595123),
+                ("low_q_values", 6, -10.851206064224243),
+                ("high_relabelled_fraction", 6, 5.5),
+                ("high_critic_loss", 6, 2.6179364025592804),
+                ("high_actor_loss", 6, -1.563758298754692),
+                ("high_q_values", 6, 1.5411421060562134),
+                ("stb_loss", 3, 0.0001311996966251172),
+                ("slowness_loss", 3, 2.7973554134368896),
+                ("repr_loss", 3, 2.7973655462265015),
+                ("subgoal_reach_rate", 3, 0.0),
+                ("subgoal_explored_share", 3, 3.0),
+                ("subgoal_on_bound", 3, 0.0),
+                ("subgoal_offset", 3, 25.74958848953247),
+                ("subgoal_distance_left", 3, 25.92072582244873),
+                ("high_external_reward", 3, 0.3333333432674408),
+                ("high_intrinsic_reward", 3, 1.739999771118164),
+                ("hess_cells", 3, 9.0),
+                ("hess_probability", 3, 1.7310585975646973),
+                ("hess_potential", 3, 307.0671501159668),
+            ],
+        ),
+        (
+            Method::Hlps,
+            3664038301,
+            &[
+                ("low_critic_loss", 6, 10.990700244903564),
+                ("low_actor_loss", 6, 10.85197788476944),
+                ("low_q_values", 6, -10.852220237255096),
+                ("high_critic_loss", 6, 2.541256010532379),
+                ("high_actor_loss", 6, -1.5443722307682037),
+                ("high_q_values", 6, 1.4777604192495346),
+                ("slowness_loss", 3, 2.8721981048583984),
+                ("repr_loss", 3, 2.8721981048583984),
+                ("subgoal_reach_rate", 3, 0.0),
+                ("subgoal_explored_share", 3, 1.0000000298023224),
+                ("subgoal_on_bound", 3, 0.0),
+                ("subgoal_offset", 3, 25.74958848953247),
+                ("subgoal_distance_left", 3, 25.921897888183594),
+                ("high_external_reward", 3, 0.3333333432674408),
+                ("high_intrinsic_reward", 3, 1.739999771118164),
+                ("gp_loss", 2, 2.4881550073623657),
+                ("gp_log_signal", 2, 2.0),
+                ("gp_log_length", 2, 0.002015258534811437),
+                ("gp_log_noise", 2, -6.0),
+            ],
+        ),
+        (
+            Method::Sac,
+            3696569708,
+            &[
+                ("sac_critic_loss", 6, 7.444544434547424),
+                ("sac_actor_loss", 6, -11.04868346452713),
+                ("sac_alpha_loss", 6, 16.64983034133911),
+                ("sac_alpha", 6, 5.676007390022278),
+                ("sac_entropy", 6, 5.661455512046814),
+                ("sac_q_values", 6, 6.351545691490173),
+            ],
+        ),
+    ];
+    let mut listing = String::new();
+    let mut mismatches = Vec::new();
+    for &(method, crc, keys) in pinned {
+        let (config, shapes) = baseline(method);
+        let episodes: fn(u64) -> Episode = match method {
+            Method::Hess => explored_episode,
+            Method::Sac => flat_episode,
+            _ => episode,
+        };
+        let (got, got_crc) = run(&config, shapes, episodes);
+        let got = sums(&got);
+        listing += &format!("        (Method::{method:?}, {got_crc}, &[\n");
+        for (key, n, sum) in &got {
+            listing += &format!("            ({key:?}, {n}, {sum:?}),\n");
+        }
+        listing += "        ]),\n";
+        let agrees = got_crc == crc
+            && got.len() == keys.len()
+            && got.iter().zip(keys).all(|((k, n, g), (pk, pn, e))| {
+                k == pk && n == pn && (g - e).abs() <= 1e-6 + 1e-4 * e.abs()
+            });
+        if !agrees {
+            mismatches.push(method);
+        }
+    }
+    assert!(
+        mismatches.is_empty(),
+        "{mismatches:?} moved; got:\n{listing}"
+    );
 }
