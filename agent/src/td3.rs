@@ -76,6 +76,11 @@ impl Batch<'_> {
 /// actions in environment units to a one-element loss tensor.
 pub type ActorTerm<'a> = &'a dyn Fn(Tensor<2>) -> Result<Tensor<1>, AgentError>;
 
+/// An [`ActorTerm`] before its batch is known: `term(z, actions)` of the batch's states in the
+/// subgoal space (row-major) and the actor's actions (HRAC's adjacency penalty).
+pub type SubgoalActorTerm<'a> =
+    Box<dyn Fn(&[f32], Tensor<2>) -> Result<Tensor<1>, AgentError> + 'a>;
+
 /// What one [`Td3::update`] measured (cleanrl's `losses/*` metrics).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Td3Losses {

@@ -22,6 +22,7 @@ use crate::rate_limiter::{RateLimit, RateLimiter};
 
 mod flat;
 mod low_level;
+mod method;
 mod subgoal_learner;
 mod two_level;
 
@@ -541,6 +542,8 @@ pub(crate) fn load_parts(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use csr_agent::active_exploration::ActiveExploration;
+    use csr_agent::gp_smoothing::GpTrainer;
     use csr_config::{IntrinsicReward, Method};
     use csr_protocol::{HighLevelDecision, WireMessage};
     use rand::rngs::StdRng;
@@ -899,8 +902,7 @@ pub(crate) mod tests {
         assert!(!keys.contains(&"repr_loss"));
         let graph = two_level(&saved)
             .subgoals
-            .adjacency
-            .as_ref()
+            .method_state::<csr_agent::adjacency::Adjacency>()
             .unwrap()
             .graph();
         assert!(
@@ -981,7 +983,10 @@ pub(crate) mod tests {
             assert!(keys.contains(&key), "{key} in {keys:?}");
         }
         assert!(!keys.contains(&"nce_loss"));
-        let active = two_level(&saved).subgoals.active.as_ref().unwrap();
+        let active = two_level(&saved)
+            .subgoals
+            .method_state::<ActiveExploration>()
+            .unwrap();
         // Three decisions per episode, four episodes, each missing by some distance > 0.
         assert!(active.total_potential() > 0.0);
         let representation = two_level(&saved).subgoals.representation.config();
@@ -1008,8 +1013,12 @@ pub(crate) mod tests {
         assert_eq!(names, saved.state_file_names());
         let mut restored = restored_from(&saved, &config, shapes);
         assert_eq!(
-            two_level(&restored).subgoals.active,
-            two_level(&saved).subgoals.active
+            two_level(&restored)
+                .subgoals
+                .method_state::<ActiveExploration>(),
+            two_level(&saved)
+                .subgoals
+                .method_state::<ActiveExploration>()
         );
         assert_go_on_alike(&mut saved, &mut restored, (4..6).map(episode));
         assert_eq!(
@@ -1027,7 +1036,13 @@ pub(crate) mod tests {
         config.hlps.gp_lr = 0.01;
         let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
         let initial = csr_agent::gp_smoothing::GpKernel::from_config(&config.hlps);
-        let kernel = |trainer: &Trainer| two_level(trainer).subgoals.gp.as_ref().unwrap().kernel();
+        let kernel = |trainer: &Trainer| {
+            two_level(trainer)
+                .subgoals
+                .method_state::<GpTrainer>()
+                .unwrap()
+                .kernel()
+        };
         for id in 0..4 {
             saved.ingest(&episode(id)).unwrap();
             let report = saved.train_round().unwrap();
@@ -1105,7 +1120,7 @@ pub(crate) mod tests {
             upper.representation.updates() > 0,
             "a representation round ran"
         );
-        let mut expected = csr_agent::active_exploration::ActiveExploration::new(
+        let mut expected = ActiveExploration::new(
             2,
             config.exploration.count_cell_size,
             config.hess.success_window_episodes,
@@ -1130,7 +1145,10 @@ pub(crate) mod tests {
         );
         let limit = csr_protocol::MAX_SUBGOAL_CANDIDATES;
         assert_eq!(
-            upper.active.as_ref().unwrap().candidates(None, limit),
+            upper
+                .method_state::<ActiveExploration>()
+                .unwrap()
+                .candidates(None, limit),
             expected.candidates(None, limit)
         );
     }

@@ -1,20 +1,16 @@
 //! Everything of an update round but the low-level TD3 (Algorithm 1, lines 17-22): the
 //! high-level TD3, the representation every `f` episodes (then the visit counts follow
-//! `phi_c`) and RND every `f_R` episodes, with the replay and episode store they sample; for
-//! HRAC, its adjacency network every `adjacency.update_every_episodes` and the adjacency
-//! penalty in the high level's actor loss.
+//! `phi_c`) and RND every `f_R` episodes, with the replay and episode store they sample; then
+//! the method's own round, where it has one ([`super::method`]).
 //!
 //! None of it touches the low level's state, so it can run on a thread of its own beside the
 //! low-level updates ([`super::Trainer::train_round`]). The one thing it reads of the low level,
 //! its policy for HIRO's correction, is a copy taken at the end of the previous round.
 
 use csr_agent::AgentError;
-use csr_agent::active_exploration::ActiveExploration;
-use csr_agent::adjacency::Adjacency;
 use csr_agent::counts::VisitCounts;
 use csr_agent::device::flush_denormals;
 use csr_agent::episodes::EpisodeStore;
-use csr_agent::gp_smoothing::GpTrainer;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::state::TrainingRng;
@@ -22,6 +18,7 @@ use csr_agent::subgoal_space::SubgoalEncoder;
 use csr_agent::td3::{Batch as Td3Batch, PolicyNet, Td3};
 use csr_config::Config;
 
+use super::method::{MethodLearner, RoundTrigger, Shared};
 use super::{DIAGNOSTIC_STATES, Mean};
 use crate::diagnostics::{MazeProbe, SubgoalStats, affine_r2};
 use crate::intrinsic;
@@ -30,22 +27,17 @@ use crate::replay::{Batch, ReplayBuffer};
 use crate::segment::Segment;
 use crate::transitions::{Hindsight, states_of};
 
-/// Rows per encoder pass of HESS's novelty refresh.
-const NOVELTY_CHUNK: usize = 8192;
-
 /// What a round asks of the [`SubgoalLearner`].
 #[derive(Debug, Clone, Copy)]
 pub(super) struct SubgoalWork {
     pub(super) high_updates: u64,
     pub(super) representation: bool,
     pub(super) rnd: bool,
-    pub(super) adjacency: bool,
-    /// HESS: recompute the novelty of the explored cells.
-    pub(super) novelty: bool,
-    /// HESS: the stability coefficient of this round's representation updates.
+    /// The method's own round is due ([`MethodLearner::due`]).
+    pub(super) method_round: bool,
+    /// The stability coefficient of this round's representation updates, where the method
+    /// schedules it ([`MethodLearner::stability_coef`]).
     pub(super) stability_coef: Option<f32>,
-    /// HLPS: a round on the GP kernel's parameters.
-    pub(super) gp: bool,
 }
 
 /// What it did: the round report's share.
@@ -58,6 +50,9 @@ pub(super) struct SubgoalRound {
     pub(super) success_by_goal_distance: Vec<(usize, f32)>,
     pub(super) representation_updated: bool,
     pub(super) rnd_updated: bool,
+    /// The map from states to subgoal coordinates changed: the representation's round or the
+    /// method's.
+    pub(super) subgoal_map_changed: bool,
 }
 
 /// The high level, the representation and RND, with what they learn from.
@@ -69,12 +64,9 @@ pub(super) struct SubgoalLearner {
     pub(super) representation: Representation,
     pub(super) rnd: Rnd,
     pub(super) counts: VisitCounts,
-    /// HRAC's adjacency network and graph (`method = "hrac"` only).
-    pub(super) adjacency: Option<Adjacency>,
-    /// HESS's novelty, potential and exploration probability (`method = "hess"` only).
-    pub(super) active: Option<ActiveExploration>,
-    /// HLPS's GP kernel over the subgoal space and its optimiser (`method = "hlps"` only).
-    pub(super) gp: Option<GpTrainer>,
+    /// What the method adds (HRAC's adjacency, HESS's active exploration, HLPS's GP); none
+    /// for CSR and LESSON.
+    pub(super) method: Option<Box<dyn MethodLearner>>,
     pub(super) store: EpisodeStore,
     /// The segment layout the high-level replay keeps, when the correction or the recomputed
     /// intrinsic reward needs it.
@@ -96,7 +88,7 @@ pub(super) struct SubgoalLearner {
 
 impl SubgoalLearner {
     /// Runs `work` in Algorithm 1's order: high-level updates, the representation round, the
-    /// RND round (HRAC: the adjacency round last), with the settings of `config` (the run's).
+    /// RND round, then the method's own, with the settings of `config` (the run's).
     pub(super) fn train(
         &mut self,
         work: SubgoalWork,
@@ -116,28 +108,43 @@ impl SubgoalLearner {
         if work.rnd && config.exploration.rnd && !self.store.is_empty() {
             self.update_rnd(config, &mut round)?;
         }
-        if work.adjacency {
-            self.update_adjacency(&mut round)?;
-        }
-        if work.gp && self.gp.is_some() && !self.store.is_empty() {
-            self.update_gp(config, &mut round)?;
-        }
-        // After a representation round too, so that candidates and phi come from one map.
-        let refresh = work.novelty || round.representation_updated;
-        if self.active.is_some() && refresh && self.representation.updates() > 0 {
-            self.refresh_novelty(config, &mut round)?;
+        if let Some(method) = &mut self.method {
+            let shared = Shared {
+                config,
+                obs_dim: self.obs_dim,
+                store: &self.store,
+                representation: &self.representation,
+                counts: &self.counts,
+                rng: &mut self.rng,
+            };
+            let when = RoundTrigger {
+                due: work.method_round,
+                representation_updated: round.representation_updated,
+            };
+            let done = method.train(shared, when, &mut round)?;
+            round.subgoal_map_changed |= done.subgoal_map_changed;
+            // A fixed subgoal space has no representation round to report the episodes at.
+            if done.ran && !config.method.learns_subgoal_space() {
+                self.drain_episode_stats(&mut round);
+            }
         }
         Ok(round)
     }
 
     /// The map from states to subgoal coordinates as it is now: `phi_c` of the
-    /// representation, read through HLPS's GP where the method has one.
+    /// representation, through the method's own map where it has one (HLPS's GP).
     pub(super) fn subgoal_encoder(&self) -> SubgoalEncoder {
-        let encoder = self.representation.subgoal_encoder();
-        match &self.gp {
-            Some(gp) => encoder.with_smoothing(gp.kernel(), gp.window()),
-            None => encoder,
+        let phi = self.representation.subgoal_encoder();
+        match &self.method {
+            Some(method) => method.subgoal_encoder(phi),
+            None => phi,
         }
+    }
+
+    /// The method's own state as a `T`, for a test to look inside.
+    #[cfg(test)]
+    pub(super) fn method_state<T: 'static>(&self) -> Option<&T> {
+        self.method.as_ref()?.as_any().downcast_ref()
     }
 
     /// Line 17: `updates` high-level TD3 updates, each batch's intrinsic reward recomputed and
@@ -150,7 +157,9 @@ impl SubgoalLearner {
     ) -> Result<(), AgentError> {
         let batch_size = config.td3.batch_size;
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
-        let (mut intrinsic, mut adjacency_penalty) = (Mean::default(), Mean::default());
+        let (mut intrinsic, mut actor_term) = (Mean::default(), Mean::default());
+        let method_term = self.method.as_ref().and_then(|method| method.actor_term());
+        let term_key = method_term.as_ref().map(|(key, _)| *key);
         let mut relabelled = 0;
         // The representation does not change during these updates.
         let encoder = self.subgoal_encoder();
@@ -184,23 +193,22 @@ impl SubgoalLearner {
                 next_obs: &b.next_obs,
                 done: &b.done,
             };
-            let losses = match &self.adjacency {
-                Some(adjacency) if adjacency.trained() => {
-                    // HRAC: subgoals psi puts beyond k steps of phi(s) cost the actor.
+            let losses = match &method_term {
+                Some((_, method_term)) => {
                     let (encoder, obs_dim) = (&encoder, self.obs_dim);
                     let term = |subgoals| {
                         let width = b.obs.len() / b.reward.len();
                         let states = states_of(&b.obs, width, obs_dim);
-                        adjacency.penalty(&encoder.encode(&states)?, subgoals)
+                        method_term(&encoder.encode(&states)?, subgoals)
                     };
                     self.td3.update_with_actor_term(&batch, Some(&term))?
                 }
-                _ => self.td3.update(&batch)?,
+                None => self.td3.update(&batch)?,
             };
             losses
                 .actor_term
                 .into_iter()
-                .for_each(|v| adjacency_penalty.add(v));
+                .for_each(|v| actor_term.add(v));
             critic.add(losses.critic_loss);
             q.add(losses.q_mean);
             losses.actor_loss.into_iter().for_each(|l| actor.add(l));
@@ -211,7 +219,9 @@ impl SubgoalLearner {
             round.losses.push(("high_relabelled_fraction", share));
         }
         intrinsic.push_to("high_recomputed_intrinsic", &mut round.losses);
-        adjacency_penalty.push_to("high_adjacency_penalty", &mut round.losses);
+        if let Some(key) = term_key {
+            actor_term.push_to(key, &mut round.losses);
+        }
         critic.push_to("high_critic_loss", &mut round.losses);
         actor.push_to("high_actor_loss", &mut round.losses);
         q.push_to("high_q_values", &mut round.losses);
@@ -260,7 +270,7 @@ impl SubgoalLearner {
             .refresh(exploration.count_staleness, exploration.count_decay, || {
                 store.embed_visited(&encoder)
             });
-        round.representation_updated = true;
+        (round.representation_updated, round.subgoal_map_changed) = (true, true);
         self.drain_episode_stats(round);
         if let Some(probe) = &self.maze_probe {
             let states = self
@@ -289,109 +299,6 @@ impl SubgoalLearner {
         if let Some(probe) = &mut self.maze_probe {
             probe.drain_into(&mut round.diagnostics, &mut round.success_by_goal_distance);
         }
-    }
-
-    /// HRAC's adjacency round: `adjacency.updates_per_round` steps on its loss over pairs of
-    /// the explored cells. There is no representation round in HRAC, so the subgoal
-    /// statistics are reported here instead.
-    fn update_adjacency(&mut self, round: &mut SubgoalRound) -> Result<(), AgentError> {
-        let adjacency = self.adjacency.as_mut().expect("HRAC's adjacency round");
-        if let Some(trained) = adjacency.update(&mut self.rng)? {
-            round.losses.push(("adjacency_loss", trained.loss));
-            round
-                .losses
-                .push(("adjacency_adjacent_fraction", trained.adjacent_fraction));
-        }
-        let graph = adjacency.graph();
-        round.diagnostics.extend([
-            ("adjacency_cells", graph.cells() as f32),
-            ("adjacency_edges", graph.edges() as f32),
-        ]);
-        self.drain_episode_stats(round);
-        Ok(())
-    }
-
-    /// HESS: the novelty of every cell from the stored episodes' states at their high-level
-    /// decision points `s_H, s_2H, ...` under the current `phi` (from the first representation
-    /// round on, as HESS's exploration starts after its first `phi` round).
-    fn refresh_novelty(
-        &mut self,
-        config: &Config,
-        round: &mut SubgoalRound,
-    ) -> Result<(), AgentError> {
-        let interval = config.hierarchy.subgoal_interval;
-        let obs_dim = self.obs_dim;
-        let (mut rows, mut ends) = (Vec::new(), Vec::with_capacity(self.store.len()));
-        for episode in self.store.episodes() {
-            let states = episode.observations.len() / obs_dim;
-            for t in (interval..states).step_by(interval) {
-                rows.extend_from_slice(&episode.observations[t * obs_dim..(t + 1) * obs_dim]);
-            }
-            ends.push(rows.len() / obs_dim);
-        }
-        if rows.is_empty() {
-            // No stored episode reached its first decision point after the start.
-            return Ok(());
-        }
-        // A few large passes over all of them (as many rows as the visit counts' re-embedding
-        // takes at once), then each episode's rows.
-        let dim = config.subgoal_dim();
-        let encoder = self.subgoal_encoder();
-        let mut z = Vec::with_capacity(rows.len() / obs_dim * dim);
-        for chunk in rows.chunks(NOVELTY_CHUNK * obs_dim) {
-            z.extend(encoder.encode(chunk)?);
-        }
-        let mut start = 0;
-        let per_episode = ends.into_iter().map(|end| {
-            let episode = &z[start * dim..end * dim];
-            start = end;
-            episode
-        });
-        let active = self.active.as_mut().expect("HESS's novelty round");
-        active.refresh_novelty(per_episode, &self.counts, config.hess.novelty_discount);
-        round.diagnostics.extend([
-            ("hess_cells", active.cells() as f32),
-            ("hess_probability", active.probability()),
-            ("hess_potential", active.total_potential()),
-        ]);
-        Ok(())
-    }
-
-    /// HLPS's GP round: `hlps.gp_updates_per_round` Adam steps on the kernel's parameters,
-    /// `phi` fixed, each on `hlps.gp_batch_size` slowness triplets of the store
-    /// ([`csr_agent::gp_smoothing`]).
-    fn update_gp(&mut self, config: &Config, round: &mut SubgoalRound) -> Result<(), AgentError> {
-        let (hlps, od) = (&config.hlps, self.obs_dim);
-        let offset = config.hierarchy.subgoal_interval;
-        let margin = config.representation.slowness_margin;
-        let mut mean = Mean::default();
-        for _ in 0..hlps.gp_updates_per_round {
-            let Some(triplets) =
-                self.store
-                    .sample_slowness(hlps.gp_batch_size, offset, &mut self.rng)
-            else {
-                break;
-            };
-            // s_t, s_t+1, s_t again, s_t+H: the four stacks of HLPS's GP step
-            let states = [
-                &triplets.states[..],
-                &triplets.next_states,
-                &triplets.states,
-                &triplets.far_states,
-            ]
-            .concat();
-            let phi = self.representation.encode_causal(&states)?;
-            let gp = self.gp.as_mut().expect("HLPS's GP round");
-            mean.add(gp.step(&states, &phi, od, margin)? as f32);
-        }
-        mean.push_to("gp_loss", &mut round.losses);
-        let kernel = self.gp.as_ref().expect("HLPS's GP round").kernel();
-        round.diagnostics.extend([
-            ("gp_log_signal", kernel.log_signal),
-            ("gp_log_length", kernel.log_length),
-            ("gp_log_noise", kernel.log_noise),
-        ]);
-        Ok(())
     }
 
     /// Line 21: `rnd_updates_per_round` steps on `L_rnd` (eq. 12) over stored states.

@@ -4,24 +4,22 @@
 //! their share of a checkpoint.
 
 use csr_agent::AgentError;
-use csr_agent::active_exploration::ActiveExploration;
-use csr_agent::adjacency::Adjacency;
 use csr_agent::counts::{CountSnapshot, VisitCounts};
 use csr_agent::device::Backend;
 use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
-use csr_agent::gp_smoothing::GpTrainer;
 use csr_agent::networks;
 use csr_agent::representation::Representation;
 use csr_agent::rnd::Rnd;
 use csr_agent::state::{self, Persisted, RngState, TrainingRng};
 use csr_agent::td3::{ActionBounds, PolicyNet, Td3};
-use csr_config::{Config, IntrinsicReward, Method};
+use csr_config::{Config, IntrinsicReward};
 use csr_protocol::Shapes;
 use csr_tasks::TaskName;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use super::low_level::LowLevelLearner;
+use super::method;
 use super::subgoal_learner::{SubgoalLearner, SubgoalWork};
 use super::{
     Counters, HighLevelSchedule, Learned, Part, Progress, RestoreError, RoundReport, load_parts,
@@ -29,15 +27,15 @@ use super::{
 };
 use crate::LearnerError;
 use crate::assembly::Episode;
-use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats, distance_left};
+use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats};
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
 use crate::transitions::{HighLevelRule, Hindsight, push_high_level, push_low_level};
 
 /// The one list of the two-level trainer's saved parts, in the order a checkpoint writes
-/// them (`saved_parts!(two)` borrows them, `saved_parts!(two, mut)` to load into): each
-/// method's own part is there when its trainer has it.
+/// them (`saved_parts!(two)` borrows them, `saved_parts!(two, mut)` to load into), the
+/// method's own part last where it has one.
 macro_rules! saved_parts {
     ($two:expr $(, $mut:tt)?) => {{
         use state_files::*;
@@ -51,18 +49,13 @@ macro_rules! saved_parts {
             Part::of(LOW_REPLAY, Learned::No, Some(& $($mut)? low.replay as _)),
             Part::of(HIGH_REPLAY, Learned::No, Some(& $($mut)? subgoals.replay as _)),
             Part::of(EPISODE_STORE, Learned::No, Some(& $($mut)? subgoals.store as _)),
-            Part::of(ADJACENCY, Learned::Yes, match & $($mut)? subgoals.adjacency {
-                Some(adjacency) => Some(adjacency as _),
+            match & $($mut)? subgoals.method {
+                Some(method) => {
+                    let (file, learned) = method.saved_as();
+                    Part::of(file, learned, Some(& $($mut)? **method as _))
+                }
                 None => None,
-            }),
-            Part::of(SUBGOAL_GP, Learned::Yes, match & $($mut)? subgoals.gp {
-                Some(gp) => Some(gp as _),
-                None => None,
-            }),
-            Part::of(ACTIVE_EXPLORATION, Learned::No, match & $($mut)? subgoals.active {
-                Some(active) => Some(active as _),
-                None => None,
-            }),
+            },
         ]
         .into_iter()
         .flatten()
@@ -152,23 +145,7 @@ impl TwoLevel {
             representation,
             rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
             counts: VisitCounts::new(sub, config.exploration.count_cell_size),
-            adjacency: (config.method == Method::Hrac).then(|| {
-                Adjacency::new(
-                    &config.adjacency,
-                    sub,
-                    config.hierarchy.subgoal_interval,
-                    backend,
-                    seed + 6,
-                )
-            }),
-            active: (config.method == Method::Hess).then(|| {
-                ActiveExploration::new(
-                    sub,
-                    config.exploration.count_cell_size,
-                    config.hess.success_window_episodes,
-                )
-            }),
-            gp: (config.method == Method::Hlps).then(|| GpTrainer::new(&config.hlps)),
+            method: method::for_config(config, sub, backend, seed),
             store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
             segment,
             recompute_intrinsic,
@@ -219,12 +196,8 @@ impl TwoLevel {
             .encode_trajectory(&episode.observations)?;
         let dim = shapes.subgoal_dim;
         upper.counts.record_rows(&z[dim..]);
-        if let Some(adjacency) = &mut upper.adjacency {
-            adjacency.add_episode(&z)?;
-        }
-        if let Some(active) = &mut upper.active {
-            active.record_outcome(episode.success);
-            record_misses(active, episode, &z, dim, config.hierarchy.subgoal_interval);
+        if let Some(method) = &mut upper.method {
+            method.add_episode(episode, &z, dim, config)?;
         }
         upper
             .subgoal_stats
@@ -240,8 +213,8 @@ impl TwoLevel {
     }
 
     /// The update round after an episode ([`super::Trainer::train_round`]): `owed` low-level
-    /// updates and the high level's share, the representation, RND and HRAC's adjacency when
-    /// `progress` (episodes and env steps received so far) says they are due.
+    /// updates and the high level's share, the representation, RND and the method's own round
+    /// when `progress` (episodes and env steps received so far) says they are due.
     pub(super) fn train(
         &mut self,
         owed: u64,
@@ -250,25 +223,15 @@ impl TwoLevel {
     ) -> Result<RoundReport, AgentError> {
         let td3 = &config.td3;
         let episodes = progress.episodes;
+        let method = self.subgoals.method.as_deref();
         let r = &config.representation;
         let work = SubgoalWork {
             high_updates: self.high_schedule.owed(owed, td3),
             representation: config.method.learns_subgoal_space()
                 && progress.due(r.update_every_episodes, r.update_every_steps),
             rnd: episodes.is_multiple_of(config.exploration.rnd_update_every_episodes),
-            adjacency: self.subgoals.adjacency.is_some()
-                && episodes.is_multiple_of(config.adjacency.update_every_episodes),
-            novelty: self.subgoals.active.is_some()
-                && episodes.is_multiple_of(config.hess.novelty_every_episodes),
-            gp: self.subgoals.gp.is_some()
-                && episodes.is_multiple_of(config.hlps.gp_every_episodes),
-            stability_coef: (config.method == Method::Hess).then_some(
-                if episodes > config.hess.late_stability_after_episodes {
-                    config.hess.late_stb_coef
-                } else {
-                    config.representation.stb_coef
-                },
-            ),
+            method_round: method.is_some_and(|m| m.due(episodes, config)),
+            stability_coef: method.and_then(|m| m.stability_coef(episodes, config)),
         };
         let batch_size = td3.batch_size;
         let low_updates = if self.low.replay.is_empty() { 0 } else { owed };
@@ -291,7 +254,7 @@ impl TwoLevel {
         let (mut losses, round) = (low_losses?, round?);
         losses.extend(round.losses);
         // The hand-over: what the next round's two sides see of each other.
-        if round.representation_updated || work.gp {
+        if round.subgoal_map_changed {
             self.low.subgoals = self.subgoals.subgoal_encoder();
         }
         if let Some((_, low_policy)) = &mut self.subgoals.correction
@@ -324,8 +287,8 @@ impl TwoLevel {
             (networks::RND_PREDICTOR, subgoals.rnd.predictor_bytes()?),
             (networks::RND_TARGET, subgoals.rnd.target_bytes()?),
         ];
-        if let Some(gp) = &subgoals.gp {
-            bundle.push((networks::SUBGOAL_GP, gp.kernel().to_bytes()?));
+        if let Some(method) = &subgoals.method {
+            bundle.extend(method.bundle_networks()?);
         }
         Ok(bundle)
     }
@@ -335,33 +298,21 @@ impl TwoLevel {
         counts_to_wire(&self.subgoals.counts.snapshot())
     }
 
-    /// HESS's scored candidates after `episodes` episodes (none for the other methods): the
-    /// potential and the push count after `hess.potential_after_episodes` (at most
-    /// [`csr_protocol::MAX_SUBGOAL_CANDIDATES`], the lowest-scored, so a bundle stays valid).
+    /// The method's scored subgoal candidates after `episodes` episodes (HESS's; none for
+    /// the other methods).
     pub(super) fn candidates(
         &self,
         episodes: u64,
         config: &Config,
     ) -> csr_protocol::SubgoalCandidates {
-        let Some(active) = &self.subgoals.active else {
-            return csr_protocol::SubgoalCandidates::default();
-        };
-        let hess = &config.hess;
-        let late = episodes > hess.potential_after_episodes;
-        let (points, scores) = active.candidates(
-            late.then_some(hess.potential_coef),
-            csr_protocol::MAX_SUBGOAL_CANDIDATES,
-        );
-        csr_protocol::SubgoalCandidates {
-            points,
-            scores,
-            probability: active.probability(),
-            push: if late { hess.push } else { 0.0 },
+        match &self.subgoals.method {
+            Some(method) => method.candidates(episodes, config),
+            None => csr_protocol::SubgoalCandidates::default(),
         }
     }
 
-    /// The learner's own networks (critics, representation, dynamics, and HRAC's adjacency
-    /// network), by name.
+    /// The learner's own networks (critics, representation, dynamics, then the method's, as
+    /// HRAC's adjacency network), by name.
     pub(super) fn learner_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         let (encoders, dynamics) = self.subgoals.representation.to_bytes()?;
         let mut learner_only = vec![
@@ -370,8 +321,8 @@ impl TwoLevel {
             (networks::REPRESENTATION, encoders),
             (networks::DYNAMICS, dynamics),
         ];
-        if let Some(adjacency) = &self.subgoals.adjacency {
-            learner_only.push((networks::ADJACENCY, adjacency.network_bytes()?));
+        if let Some(method) = &self.subgoals.method {
+            learner_only.extend(method.learner_networks()?);
         }
         Ok(learner_only)
     }
@@ -526,29 +477,6 @@ struct LearnerState {
     /// the stop (checkpoint format 3).
     subgoal_stats: SubgoalStats,
     goal_tally: Option<GoalTally>,
-}
-
-/// HESS's potential: charges each exploring decision of `episode` (one with a candidate) the
-/// distance `||phi(s_t) + sg_t - phi(s_{t+H})||` its subgoal was missed by, `H` steps later
-/// or at the episode's end, to its candidate's cell. `z` is `phi` of every state of the
-/// episode, row-major `[T + 1, dim]`.
-fn record_misses(
-    active: &mut ActiveExploration,
-    episode: &Episode,
-    z: &[f32],
-    dim: usize,
-    interval: usize,
-) {
-    let steps = episode.steps();
-    for decision in episode.high_level.iter() {
-        if decision.candidate.is_empty() {
-            continue;
-        }
-        let t = decision.step as usize;
-        let end = (t + interval).min(steps);
-        let missed = distance_left(z, dim, t, end, &decision.action);
-        active.record_miss(&decision.candidate, missed);
-    }
 }
 
 /// A copy of `td3`'s current policy, for HIRO's correction on the other thread.

@@ -1,0 +1,142 @@
+//! The seam between the shared two-level learner and what a hierarchical method adds to it.
+//!
+//! CSR and LESSON are the shared machinery alone (the representation's objective is their
+//! difference, set by the config's coefficients); HRAC, HESS and HLPS each add one
+//! [`MethodLearner`]: its state, what an episode tells it, its own round, and what it puts
+//! into the high level's actor loss, the subgoal map, a bundle and a checkpoint. [`for_config`]
+//! is the one place that maps the config's `method` to it.
+
+mod hess;
+mod hlps;
+mod hrac;
+
+#[cfg(test)]
+use std::any::Any;
+
+use csr_agent::AgentError;
+use csr_agent::counts::VisitCounts;
+use csr_agent::device::Backend;
+use csr_agent::episodes::EpisodeStore;
+use csr_agent::representation::Representation;
+use csr_agent::state::{Persisted, TrainingRng};
+use csr_agent::subgoal_space::SubgoalEncoder;
+use csr_agent::td3::SubgoalActorTerm;
+use csr_config::{Config, Method};
+
+use super::Learned;
+use super::subgoal_learner::SubgoalRound;
+use crate::assembly::Episode;
+
+/// What a method adds to the two-level learner. Each hook's default is "nothing", so a
+/// method implements the ones it uses.
+pub(super) trait MethodLearner: Persisted + Send {
+    /// Its file in a checkpoint ([`super::state_files`]), and whether an update round changes
+    /// it or only the data does.
+    fn saved_as(&self) -> (&'static str, Learned);
+
+    /// A finished episode, with `z`, the subgoal coordinates of each of its states
+    /// (row-major `[T + 1, dim]`).
+    fn add_episode(
+        &mut self,
+        _episode: &Episode,
+        _z: &[f32],
+        _dim: usize,
+        _config: &Config,
+    ) -> Result<(), AgentError> {
+        Ok(())
+    }
+
+    /// Whether its own round is due after `episodes` episodes.
+    fn due(&self, episodes: u64, config: &Config) -> bool;
+
+    /// Called at the end of every subgoal-side round (after the representation's and RND's):
+    /// its own round, if `when` asks for it.
+    fn train(
+        &mut self,
+        shared: Shared<'_>,
+        when: RoundTrigger,
+        round: &mut SubgoalRound,
+    ) -> Result<MethodRound, AgentError>;
+
+    /// The representation's stability coefficient after `episodes` episodes, where the method
+    /// schedules it.
+    fn stability_coef(&self, _episodes: u64, _config: &Config) -> Option<f32> {
+        None
+    }
+
+    /// A term for the high level's actor loss when it has one now, with the `losses/` key
+    /// its mean is reported under.
+    fn actor_term(&self) -> Option<(&'static str, SubgoalActorTerm<'_>)> {
+        None
+    }
+
+    /// The map from states to subgoal coordinates, given `phi_c`'s.
+    fn subgoal_encoder(&self, phi: SubgoalEncoder) -> SubgoalEncoder {
+        phi
+    }
+
+    /// Networks the actors run besides the shared ones, by name, after them in a bundle.
+    fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        Ok(Vec::new())
+    }
+
+    /// Networks only the learner runs, by name, after the shared ones.
+    fn learner_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        Ok(Vec::new())
+    }
+
+    /// The scored subgoal candidates a bundle carries after `episodes` episodes.
+    fn candidates(&self, _episodes: u64, _config: &Config) -> csr_protocol::SubgoalCandidates {
+        csr_protocol::SubgoalCandidates::default()
+    }
+
+    /// Itself, for a test to look inside.
+    #[cfg(test)]
+    fn as_any(&self) -> &dyn Any;
+}
+
+/// What a method's round reads of the shared learner.
+pub(super) struct Shared<'a> {
+    pub(super) config: &'a Config,
+    pub(super) obs_dim: usize,
+    pub(super) store: &'a EpisodeStore,
+    pub(super) representation: &'a Representation,
+    pub(super) counts: &'a VisitCounts,
+    pub(super) rng: &'a mut TrainingRng,
+}
+
+/// What might make a method's round run.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RoundTrigger {
+    /// [`MethodLearner::due`] after this round's episode.
+    pub(super) due: bool,
+    /// This round trained the representation (`phi` changed).
+    pub(super) representation_updated: bool,
+}
+
+/// What a method's round did.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct MethodRound {
+    /// It ran (and, for a method whose subgoal space is fixed, takes the representation
+    /// round's place in reporting the episodes' subgoal statistics).
+    pub(super) ran: bool,
+    /// It changed the map from states to subgoal coordinates, which the low level must then
+    /// be handed again.
+    pub(super) subgoal_map_changed: bool,
+}
+
+/// The method of `config`'s part of the learner, for a subgoal space of `dim` coordinates:
+/// the one registry of methods. `seed` is the run's.
+pub(super) fn for_config(
+    config: &Config,
+    dim: usize,
+    backend: Backend,
+    seed: u64,
+) -> Option<Box<dyn MethodLearner>> {
+    match config.method {
+        Method::Csr | Method::Lesson | Method::Sac => None,
+        Method::Hrac => Some(Box::new(hrac::new(config, dim, backend, seed))),
+        Method::Hess => Some(Box::new(hess::new(config, dim))),
+        Method::Hlps => Some(Box::new(hlps::new(config))),
+    }
+}

@@ -1,0 +1,92 @@
+//! HLPS: LESSON's slowness space read through a GP over each episode's recent states, whose
+//! kernel is trained every `hlps.gp_every_episodes` with `phi` fixed
+//! ([`csr_agent::gp_smoothing`]); the actors run the kernel too.
+
+use csr_agent::AgentError;
+use csr_agent::gp_smoothing::GpTrainer;
+use csr_agent::subgoal_space::SubgoalEncoder;
+use csr_config::Config;
+
+use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
+use crate::trainer::subgoal_learner::SubgoalRound;
+use crate::trainer::{Learned, Mean, state_files};
+
+/// HLPS's kernel at its configured start and its optimiser.
+pub(super) fn new(config: &Config) -> GpTrainer {
+    GpTrainer::new(&config.hlps)
+}
+
+impl MethodLearner for GpTrainer {
+    fn saved_as(&self) -> (&'static str, Learned) {
+        (state_files::SUBGOAL_GP, Learned::Yes)
+    }
+
+    fn due(&self, episodes: u64, config: &Config) -> bool {
+        episodes.is_multiple_of(config.hlps.gp_every_episodes)
+    }
+
+    /// When due, `hlps.gp_updates_per_round` Adam steps on the kernel's parameters, `phi`
+    /// fixed, each on `hlps.gp_batch_size` slowness triplets of the store.
+    fn train(
+        &mut self,
+        shared: Shared<'_>,
+        when: RoundTrigger,
+        round: &mut SubgoalRound,
+    ) -> Result<MethodRound, AgentError> {
+        if !when.due || shared.store.is_empty() {
+            return Ok(MethodRound::default());
+        }
+        let config = shared.config;
+        let hlps = &config.hlps;
+        let offset = config.hierarchy.subgoal_interval;
+        let margin = config.representation.slowness_margin;
+        let mut mean = Mean::default();
+        for _ in 0..hlps.gp_updates_per_round {
+            let Some(triplets) =
+                shared
+                    .store
+                    .sample_slowness(hlps.gp_batch_size, offset, shared.rng)
+            else {
+                break;
+            };
+            // s_t, s_t+1, s_t again, s_t+H: the four stacks of HLPS's GP step
+            let states = [
+                &triplets.states[..],
+                &triplets.next_states,
+                &triplets.states,
+                &triplets.far_states,
+            ]
+            .concat();
+            let phi = shared.representation.encode_causal(&states)?;
+            mean.add(self.step(&states, &phi, shared.obs_dim, margin)? as f32);
+        }
+        mean.push_to("gp_loss", &mut round.losses);
+        let kernel = self.kernel();
+        round.diagnostics.extend([
+            ("gp_log_signal", kernel.log_signal),
+            ("gp_log_length", kernel.log_length),
+            ("gp_log_noise", kernel.log_noise),
+        ]);
+        Ok(MethodRound {
+            ran: true,
+            subgoal_map_changed: true,
+        })
+    }
+
+    /// `phi_c` read through the kernel over each state's recent ones.
+    fn subgoal_encoder(&self, phi: SubgoalEncoder) -> SubgoalEncoder {
+        phi.with_smoothing(self.kernel(), self.window())
+    }
+
+    fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
+        Ok(vec![(
+            csr_agent::networks::SUBGOAL_GP,
+            self.kernel().to_bytes()?,
+        )])
+    }
+
+    #[cfg(test)]
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
