@@ -46,11 +46,8 @@ pub(super) trait MethodLearner: Persisted + Send {
         Ok(())
     }
 
-    /// Whether its own round is due after `episodes` episodes.
-    fn due(&self, episodes: u64, config: &Config) -> bool;
-
     /// Called at the end of every subgoal-side round (after the representation's and RND's):
-    /// its own round, if `when` asks for it.
+    /// its own round, where `when` (the episodes so far, whether `phi` changed) makes it due.
     fn train(
         &mut self,
         shared: Shared<'_>,
@@ -108,8 +105,8 @@ pub(super) struct Shared<'a> {
 /// What might make a method's round run.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct RoundTrigger {
-    /// [`MethodLearner::due`] after this round's episode.
-    pub(super) due: bool,
+    /// The episodes received so far, this round's included.
+    pub(super) episodes: u64,
     /// This round trained the representation (`phi` changed).
     pub(super) representation_updated: bool,
 }

@@ -33,8 +33,8 @@ pub(super) struct SubgoalWork {
     pub(super) high_updates: u64,
     pub(super) representation: bool,
     pub(super) rnd: bool,
-    /// The method's own round is due ([`MethodLearner::due`]).
-    pub(super) method_round: bool,
+    /// The episodes received so far, for the method's own schedule.
+    pub(super) episodes: u64,
     /// The stability coefficient of this round's representation updates, where the method
     /// schedules it ([`MethodLearner::stability_coef`]).
     pub(super) stability_coef: Option<f32>,
@@ -118,7 +118,7 @@ impl SubgoalLearner {
                 rng: &mut self.rng,
             };
             let when = RoundTrigger {
-                due: work.method_round,
+                episodes: work.episodes,
                 representation_updated: round.representation_updated,
             };
             let done = method.train(shared, when, &mut round)?;

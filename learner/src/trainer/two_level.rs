@@ -230,7 +230,7 @@ impl TwoLevel {
             representation: config.method.learns_subgoal_space()
                 && progress.due(r.update_every_episodes, r.update_every_steps),
             rnd: episodes.is_multiple_of(config.exploration.rnd_update_every_episodes),
-            method_round: method.is_some_and(|m| m.due(episodes, config)),
+            episodes,
             stability_coef: method.and_then(|m| m.stability_coef(episodes, config)),
         };
         let batch_size = td3.batch_size;

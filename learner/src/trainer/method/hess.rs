@@ -42,19 +42,17 @@ impl MethodLearner for ActiveExploration {
         Ok(())
     }
 
-    fn due(&self, episodes: u64, config: &Config) -> bool {
-        episodes.is_multiple_of(config.hess.novelty_every_episodes)
-    }
-
-    /// The novelty refresh, when due and after a representation round too (so that
-    /// candidates and `phi` come from one map), from the first representation round on.
+    /// The novelty refresh every `hess.novelty_every_episodes` and after a representation
+    /// round too (so that candidates and `phi` come from one map), from the first
+    /// representation round on.
     fn train(
         &mut self,
         shared: Shared<'_>,
         when: RoundTrigger,
         round: &mut SubgoalRound,
     ) -> Result<MethodRound, AgentError> {
-        let refresh = when.due || when.representation_updated;
+        let every = shared.config.hess.novelty_every_episodes;
+        let refresh = when.episodes.is_multiple_of(every) || when.representation_updated;
         if !refresh || shared.representation.updates() == 0 {
             return Ok(MethodRound::default());
         }

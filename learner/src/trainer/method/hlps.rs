@@ -21,11 +21,7 @@ impl MethodLearner for GpTrainer {
         (state_files::SUBGOAL_GP, Learned::Yes)
     }
 
-    fn due(&self, episodes: u64, config: &Config) -> bool {
-        episodes.is_multiple_of(config.hlps.gp_every_episodes)
-    }
-
-    /// When due, `hlps.gp_updates_per_round` Adam steps on the kernel's parameters, `phi`
+    /// Every `hlps.gp_every_episodes`, `hlps.gp_updates_per_round` Adam steps on the kernel's parameters, `phi`
     /// fixed, each on `hlps.gp_batch_size` slowness triplets of the store.
     fn train(
         &mut self,
@@ -33,7 +29,10 @@ impl MethodLearner for GpTrainer {
         when: RoundTrigger,
         round: &mut SubgoalRound,
     ) -> Result<MethodRound, AgentError> {
-        if !when.due || shared.store.is_empty() {
+        let due = when
+            .episodes
+            .is_multiple_of(shared.config.hlps.gp_every_episodes);
+        if !due || shared.store.is_empty() {
             return Ok(MethodRound::default());
         }
         let config = shared.config;

@@ -34,18 +34,18 @@ impl MethodLearner for Adjacency {
         Adjacency::add_episode(self, z)
     }
 
-    fn due(&self, episodes: u64, config: &Config) -> bool {
-        episodes.is_multiple_of(config.adjacency.update_every_episodes)
-    }
-
-    /// When due, `adjacency.updates_per_round` steps on its loss over pairs of the explored cells.
+    /// Every `adjacency.update_every_episodes`, `adjacency.updates_per_round` steps on its loss
+    /// over pairs of the explored cells.
     fn train(
         &mut self,
         shared: Shared<'_>,
         when: RoundTrigger,
         round: &mut SubgoalRound,
     ) -> Result<MethodRound, AgentError> {
-        if !when.due {
+        if !when
+            .episodes
+            .is_multiple_of(shared.config.adjacency.update_every_episodes)
+        {
             return Ok(MethodRound::default());
         }
         if let Some(trained) = self.update(shared.rng)? {
