@@ -159,7 +159,6 @@ impl SubgoalLearner {
         let (mut critic, mut actor, mut q) = (Mean::default(), Mean::default(), Mean::default());
         let (mut intrinsic, mut actor_term) = (Mean::default(), Mean::default());
         let method_term = self.method.as_ref().and_then(|method| method.actor_term());
-        let term_key = method_term.as_ref().map(|(key, _)| *key);
         let mut relabelled = 0;
         // The representation does not change during these updates.
         let encoder = self.subgoal_encoder();
@@ -219,7 +218,7 @@ impl SubgoalLearner {
             round.losses.push(("high_relabelled_fraction", share));
         }
         intrinsic.push_to("high_recomputed_intrinsic", &mut round.losses);
-        if let Some(key) = term_key {
+        if let Some((key, _)) = &method_term {
             actor_term.push_to(key, &mut round.losses);
         }
         critic.push_to("high_critic_loss", &mut round.losses);

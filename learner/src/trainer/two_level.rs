@@ -223,7 +223,6 @@ impl TwoLevel {
     ) -> Result<RoundReport, AgentError> {
         let td3 = &config.td3;
         let episodes = progress.episodes;
-        let method = self.subgoals.method.as_deref();
         let r = &config.representation;
         let work = SubgoalWork {
             high_updates: self.high_schedule.owed(owed, td3),
@@ -231,7 +230,8 @@ impl TwoLevel {
                 && progress.due(r.update_every_episodes, r.update_every_steps),
             rnd: episodes.is_multiple_of(config.exploration.rnd_update_every_episodes),
             episodes,
-            stability_coef: method.and_then(|m| m.stability_coef(episodes, config)),
+            stability_coef: (self.subgoals.method.as_ref())
+                .and_then(|method| method.stability_coef(episodes, config)),
         };
         let batch_size = td3.batch_size;
         let low_updates = if self.low.replay.is_empty() { 0 } else { owed };
