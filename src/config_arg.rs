@@ -83,7 +83,7 @@ fn check_replay_memory(config: &Config, arg: &ConfigArg) -> Result<(), CliError>
         return Ok(());
     };
     let shapes = csr_learner::run_shapes(config).map_err(|e| CliError::Usage(e.into()))?;
-    let replays = csr_learner::trainer::Trainer::replay_bytes(config, &shapes);
+    let replays = csr_agent::trainer::Trainer::replay_bytes(config, &shapes);
     let total: u128 = replays.iter().map(|(_, bytes)| bytes).sum();
     match replays.iter().max_by_key(|(_, bytes)| *bytes) {
         Some((key, bytes)) if total > memory => Err(CliError::Usage(anyhow::anyhow!(

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use csr_actor::node::evaluate;
-use csr_actor::policies::Policies;
+use csr_agent::policies::Policies;
 use csr_protocol::{EpisodeChunk, EvalRequest};
 use rand::SeedableRng;
 use rand::rngs::StdRng;

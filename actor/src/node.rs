@@ -18,8 +18,8 @@ use rand::{Rng, SeedableRng};
 use zenoh::liveliness::LivelinessToken;
 
 use crate::error::ActorError;
-use crate::policies::Policies;
-use crate::rollout::{EpisodeLabel, Mode, run_episode};
+use csr_agent::policies::Policies;
+use csr_agent::rollout::{EpisodeLabel, Mode, run_episode};
 
 /// How an actor joins a run.
 #[derive(Debug, Clone)]
@@ -131,7 +131,7 @@ pub fn run(options: &ActorOptions, stop: Arc<AtomicBool>) -> Result<ActorSummary
     ))?;
     let config = Config::from_toml_str(&info.config_toml, "the learner's run config")?;
     let mut task = csr_tasks::from_config(&config.task)?;
-    let shapes = crate::shapes(&config, &task);
+    let shapes = csr_agent::policies::shapes(&config, &task);
     shapes.check(&info.shapes)?;
     let node = Node::new(session, keys.clone(), codec, shapes.clone());
     let mut link = runtime.block_on(Link::new(node, &options.actor_id))?;

@@ -4,7 +4,8 @@
 use std::time::Instant;
 
 use burn::tensor::{Tensor, TensorData};
-use csr_config::{RepresentationConfig, Td3Config};
+use csr_config::{Config, RepresentationConfig, Td3Config};
+use csr_protocol::Shapes;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -296,6 +297,26 @@ fn standard_normal(rng: &mut StdRng, n: usize) -> Vec<f32> {
     (0..n)
         .map(|_| rng.sample::<f32, _>(StandardNormal))
         .collect()
+}
+
+/// A two-level trainer's run small enough for tests and quick checks: the default config with
+/// no warm-up, 16-wide networks, batches of 16 and `H` = 20, on a 4-d point with 2-d goals and
+/// subgoals.
+pub fn small_run() -> (Config, Shapes) {
+    let mut config = Config::from_toml_str("version = 1", "small_run.toml")
+        .expect("the default config is valid");
+    config.td3.warmup_steps = 0;
+    config.td3.batch_size = 16;
+    config.td3.hidden = 16;
+    config.hierarchy.subgoal_interval = 20;
+    let shapes = Shapes {
+        task: "test".into(),
+        obs_dim: 4,
+        action_dim: 2,
+        goal_dim: 2,
+        subgoal_dim: 2,
+    };
+    (config, shapes)
 }
 
 #[cfg(test)]

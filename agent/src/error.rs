@@ -30,4 +30,7 @@ pub enum AgentError {
     /// A batch or an observation whose sizes do not fit the network.
     #[error("shape mismatch: {0}")]
     Shape(String),
+    /// The config names a task that cannot be built.
+    #[error(transparent)]
+    Task(#[from] csr_tasks::TaskError),
 }

@@ -1,24 +1,30 @@
-//! The learning side of csr: TD3 agents for both levels of the hierarchy, the networks they are
-//! built from, and module weights as bytes. No transport and no MuJoCo here: the learner and the
-//! actor crates combine this with `csr-protocol` and `csr-tasks`.
+//! The learning algorithm of csr, all of it and nothing else: the networks and losses, both
+//! levels' TD3, the representation, exploration, replay, the episode loop and the per-episode
+//! training schedule. No transport here: the `csr-actor` and `csr-learner` crates are process
+//! shells that move this crate's episodes and bundles over Zenoh.
 //!
-//! # Brief overview
-//! - [`nn::Mlp`] ([`nn::MlpConfig`]): the multilayer perceptron every network here uses.
-//! - [`td3::Td3`]: actor, twin critics, targets, Adam ([`adam::FusedAdam`]); [`td3::Td3::update`] takes a
-//!   [`td3::Batch`] of row-major f32 slices and returns [`td3::Td3Losses`].
-//! - [`td3::PolicyNet`]: the inference-only actor that actor processes run every step, built from
-//!   [`td3::Td3::actor_bytes`].
-//! - [`weights`]: any burn module to and from bytes (burnpack behind an architecture header).
-//! - [`state`]: training state (optimisers, targets, RNGs, counters) as bytes, for resuming.
-//! - [`networks`]: the names of the networks a bundle and a checkpoint carry.
-//! - [`active_exploration::ActiveExploration`]: HESS's novelty, potential and exploration
-//!   probability (`method = "hess"`).
-//! - [`exploration::Exploration`]: a two-level method's exploration rule on actors (CSR's
-//!   counts, HESS's candidates, none).
-//! - [`adjacency::Adjacency`]: HRAC's adjacency graph, network and penalty (`method = "hrac"`).
-//! - [`sac::Sac`], [`sac::SacPolicy`]: the flat SAC baseline's learner and policy (`method = "sac"`).
-//! - [`device::Backend`]: the one place where the burn backend (flex by default) is chosen.
-//! - [`AgentError`]: the crate's error type.
+//! # Algorithm 1, top to bottom
+//! | Lines | What | Here |
+//! |---|---|---|
+//! | 2 | the networks and buffers | [`trainer::Trainer::new`]; [`td3::Td3`], [`representation::Representation`], [`rnd::Rnd`], [`counts::VisitCounts`], [`replay::ReplayBuffer`] |
+//! | 4-15 | one episode on an actor | [`rollout::run_episode`] with the [`policies::Policies`] of one bundle |
+//! | 7 | a subgoal by eq. (13) or `pi_h` | [`exploration::Exploration`] |
+//! | 10 | the subgoal transition | [`subgoal_space`] |
+//! | 13 | `r_int`, eq. (11) | [`rnd::Rnd::intrinsic_reward`], [`intrinsic`] |
+//! | 8, 14 | transitions into `B_h`, `B_l` | [`assembly`] (chunks back into episodes), [`transitions`], [`hierarchy`] (relabelled with the current `phi_c`), [`off_policy_correction`] |
+//! | 16 | `pi_h`, `pi_l` by TD3 | [`trainer::Trainer::train`], [`td3::Td3::update`], paced by [`rate_limiter::RateLimiter`] |
+//! | 17-18 | `phi` by eq. (10) | [`representation::Representation::update`], the losses in [`loss`] |
+//! | 20-21 | `psi_pre` by eq. (12) | [`rnd::Rnd`] |
+//!
+//! The baselines on the same machinery: [`adjacency::Adjacency`] (HRAC),
+//! [`active_exploration::ActiveExploration`] (HESS), [`gp_smoothing`] (HLPS), [`sac::Sac`]
+//! (the flat SAC), each reached from the trainer's method seam.
+//!
+//! Around it: [`networks`] (the names a bundle and a checkpoint carry), [`weights`] and
+//! [`state`] (networks and training state as bytes), [`rollback`] (a round undone when its
+//! loss is not finite), [`diagnostics`] (what the subgoal space says about the maze),
+//! [`segment`], [`episodes`], [`device::Backend`] (the one place the burn backend is chosen),
+//! [`AgentError`].
 //!
 //! # Example
 //! ```
@@ -44,22 +50,35 @@
 pub mod active_exploration;
 pub mod adam;
 pub mod adjacency;
+pub mod assembly;
 pub mod bench;
 pub mod counts;
 pub mod device;
+pub mod diagnostics;
 pub mod episodes;
 pub mod error;
 pub mod exploration;
 pub mod gp_smoothing;
+pub mod hierarchy;
+pub mod intrinsic;
 pub mod loss;
 pub mod networks;
 pub mod nn;
+pub mod off_policy_correction;
+pub mod policies;
+pub mod rate_limiter;
+pub mod replay;
 pub mod representation;
 pub mod rnd;
+pub mod rollback;
+pub mod rollout;
 pub mod sac;
+pub mod segment;
 pub mod state;
 pub mod subgoal_space;
 pub mod td3;
+pub mod trainer;
+pub mod transitions;
 pub mod weights;
 
 pub use error::AgentError;

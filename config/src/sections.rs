@@ -785,7 +785,7 @@ pub struct LearnerConfig {
     /// Episodes kept in the store the representation samples from (L_nce, L_stb need episodes).
     pub episode_store_episodes: usize,
     /// Update rounds with a NaN or infinite loss the learner rolls back (to the last learned
-    /// state that trained well, `learner/src/rollback.rs`) before it stops the run; the
+    /// state that trained well, `agent/src/rollback.rs`) before it stops the run; the
     /// count starts again once a good state is renewed.
     pub max_non_finite_rounds: u32,
     /// Threads an update round runs on: 2 (the default) trains the high level, the

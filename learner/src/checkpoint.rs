@@ -26,7 +26,7 @@ use csr_config::Config;
 use csr_protocol::{Bundle, CountSnapshot, NamedWeights, Shapes};
 use serde::{Deserialize, Serialize};
 
-use crate::trainer::{Trainer, state_files};
+use csr_agent::trainer::{Trainer, state_files};
 
 mod writer;
 pub use writer::Writer;
@@ -546,7 +546,7 @@ mod tests {
 
     /// A small trainer; `seed` sets its initial weights.
     fn trainer(seed: u64) -> Trainer {
-        let (mut config, shapes) = crate::trainer::tests::small_run();
+        let (mut config, shapes) = csr_agent::bench::small_run();
         config.learner.seed = seed;
         Trainer::new(&config, shapes, Backend::default()).unwrap()
     }
@@ -621,7 +621,7 @@ mod tests {
     fn resume_restores_the_trainer_and_refuses_a_damaged_or_older_checkpoint() {
         let dir = tempfile::tempdir().unwrap();
         let run_dir = dir.path();
-        let (config, _) = crate::trainer::tests::small_run();
+        let (config, _) = csr_agent::bench::small_run();
         // A task the learner knows, so that the checkpoint's config gives the shapes.
         let mut config = config;
         config.task.name = "pointmaze-u".into();
@@ -695,7 +695,7 @@ mod tests {
         use csr_protocol::WireMessage;
         let dir = tempfile::tempdir().unwrap();
         let run_dir = dir.path();
-        let (mut config, _) = crate::trainer::tests::small_run();
+        let (mut config, _) = csr_agent::bench::small_run();
         config.task.name = "pointmaze-u".into();
         config.method = csr_config::Method::Sac;
         (config.exploration.rnd, config.exploration.count) = (false, false);

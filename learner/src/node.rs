@@ -1,5 +1,5 @@
 //! The learner process: serves the run's config and the latest bundle, receives episodes,
-//! trains (the [`Trainer`](crate::trainer::Trainer)), broadcasts bundles, grants credit,
+//! trains (the [`Trainer`](csr_agent::trainer::Trainer)), broadcasts bundles, grants credit,
 //! schedules evaluations, writes metrics and checkpoints, and tells the actors to stop at the
 //! end.
 //!

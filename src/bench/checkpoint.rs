@@ -6,8 +6,8 @@ use std::time::Instant;
 use anyhow::{Context, anyhow};
 use clap::Args;
 use csr_agent::device::Backend;
+use csr_agent::trainer::Trainer;
 use csr_learner::checkpoint;
-use csr_learner::trainer::Trainer;
 use csr_protocol::HighLevelDecision;
 
 use crate::CliError;

@@ -12,10 +12,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 use clap::Args;
+use csr_agent::diagnostics::affine_r2;
 use csr_agent::representation::CausalEncoder;
 use csr_config::Config;
 use csr_learner::checkpoint;
-use csr_learner::diagnostics::affine_r2;
 use csr_tasks::maze::Maze;
 use plotters::prelude::*;
 

@@ -86,12 +86,12 @@ impl Drop for Writer {
 mod tests {
     use super::*;
     use crate::checkpoint::{self, STATE_FILE};
-    use crate::trainer::Trainer;
     use csr_agent::device::Backend;
+    use csr_agent::trainer::Trainer;
 
     #[test]
     fn a_background_write_leaves_the_checkpoint_and_the_snapshot_of_its_step() {
-        let (config, shapes) = crate::trainer::tests::small_run();
+        let (config, shapes) = csr_agent::bench::small_run();
         let trainer = Trainer::new(&config, shapes, Backend::default()).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let mut writer = Writer::new(dir.path(), true);

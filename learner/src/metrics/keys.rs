@@ -40,7 +40,7 @@ pub const CHECKPOINT_SECONDS: &str = "learner/checkpoint_seconds";
 /// `learner/checkpoint_serialise_seconds`.
 pub const CHECKPOINT_SERIALISE_SECONDS: &str = "learner/checkpoint_serialise_seconds";
 /// Update rounds with a NaN or infinite loss, rolled back to the last good learned state
-/// (`learner/src/rollback.rs`), counted over the run (this process).
+/// (`agent/src/rollback.rs`), counted over the run (this process).
 pub const ROLLED_BACK_ROUNDS: &str = "learner/rolled_back_rounds";
 /// `replay/low_size`.
 pub const REPLAY_LOW_SIZE: &str = "replay/low_size";
@@ -71,13 +71,13 @@ pub fn loss(term: &str) -> String {
     format!("losses/{term}")
 }
 
-/// `diagnostics/<term>`, e.g. `diagnostic("subgoal_reach_rate")` ([`crate::diagnostics`]).
+/// `diagnostics/<term>`, e.g. `diagnostic("subgoal_reach_rate")` ([`csr_agent::diagnostics`]).
 pub fn diagnostic(term: &str) -> String {
     format!("diagnostics/{term}")
 }
 
 /// `diagnostics/train_success_goal_<cells>_cells`: training success of the episodes whose goal
-/// lies `cells` cells from the start along the maze ([`crate::diagnostics::MazeProbe`]).
+/// lies `cells` cells from the start along the maze ([`csr_agent::diagnostics::MazeProbe`]).
 pub fn train_success_by_goal_distance(cells: usize) -> String {
     diagnostic(&format!("train_success_goal_{cells}_cells"))
 }

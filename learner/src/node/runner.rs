@@ -16,14 +16,14 @@ use super::evaluation::{Evaluations, Settled};
 use super::roster::{Greeting, Roster};
 use super::transport::{Event, Transport};
 use super::{LearnerOptions, LearnerSummary, run_shapes};
-use crate::assembly::{Assembled, EpisodeAssembler};
 use crate::checkpoint;
 use crate::error::LearnerError;
 use crate::intake::{Limits, Refusal};
 use crate::metrics::{self, Metrics, RollingMean, SUCCESS_WINDOW, keys};
 use crate::progress::Progress;
-use crate::rollback::RollbackGuard;
-use crate::trainer::{LearnedState, RoundReport, Trainer};
+use csr_agent::assembly::{Assembled, EpisodeAssembler};
+use csr_agent::rollback::RollbackGuard;
+use csr_agent::trainer::{LearnedState, RoundReport, Trainer};
 
 /// How often the learner writes its buffered metrics to disk.
 const METRICS_FLUSH_INTERVAL: Duration = Duration::from_secs(2);
@@ -437,7 +437,7 @@ impl<'a> Runner<'a> {
     }
 
     /// Credits: each actor may take its received steps plus its share
-    /// ([`RateLimiter::share`](crate::rate_limiter::RateLimiter::share)) of what the rate limiter
+    /// ([`RateLimiter::share`](csr_agent::rate_limiter::RateLimiter::share)) of what the rate limiter
     /// allows and the run has left, and never more than the credit window
     /// ([`CREDIT_WINDOW_EPISODES`]); set on the credit board, whose task publishes it at once
     /// and republishes it every 200 ms, even while the runner is in a training round.

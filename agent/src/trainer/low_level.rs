@@ -9,11 +9,11 @@
 
 use std::sync::mpsc;
 
-use csr_agent::AgentError;
-use csr_agent::device::flush_denormals;
-use csr_agent::state::TrainingRng;
-use csr_agent::subgoal_space::SubgoalEncoder;
-use csr_agent::td3::Td3;
+use crate::AgentError;
+use crate::device::flush_denormals;
+use crate::state::TrainingRng;
+use crate::subgoal_space::SubgoalEncoder;
+use crate::td3::Td3;
 
 use super::Mean;
 use crate::hierarchy::LowLevelBatch;

@@ -2,7 +2,7 @@
 //! networking: the actor process publishes what it returns, and `csr eval` runs it in
 //! evaluation mode.
 
-use csr_agent::subgoal_space::{self, SubgoalTrack};
+use crate::subgoal_space::{self, SubgoalTrack};
 use csr_config::Config;
 use csr_protocol::{EpisodeChunk, HighLevelDecision};
 use csr_tasks::{Step, Task, TaskError};

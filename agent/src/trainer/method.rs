@@ -13,14 +13,14 @@ mod hrac;
 #[cfg(test)]
 use std::any::Any;
 
-use csr_agent::AgentError;
-use csr_agent::counts::VisitCounts;
-use csr_agent::device::Backend;
-use csr_agent::episodes::EpisodeStore;
-use csr_agent::representation::Representation;
-use csr_agent::state::{Persisted, TrainingRng};
-use csr_agent::subgoal_space::SubgoalEncoder;
-use csr_agent::td3::SubgoalActorTerm;
+use crate::AgentError;
+use crate::counts::VisitCounts;
+use crate::device::Backend;
+use crate::episodes::EpisodeStore;
+use crate::representation::Representation;
+use crate::state::{Persisted, TrainingRng};
+use crate::subgoal_space::SubgoalEncoder;
+use crate::td3::SubgoalActorTerm;
 use csr_config::{Config, Method};
 
 use super::Learned;

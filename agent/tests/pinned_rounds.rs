@@ -8,10 +8,10 @@
 //! burn seeds its initialisation per device, so models built by tests on other threads of the
 //! same process would draw from the same generator: the tests take [`SERIAL`] first.
 
+use csr_agent::assembly::Episode;
 use csr_agent::device::Backend;
+use csr_agent::trainer::Trainer;
 use csr_config::{Config, Method, SubgoalSpace};
-use csr_learner::assembly::Episode;
-use csr_learner::trainer::Trainer;
 use csr_protocol::{HighLevelDecision, Shapes};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -116,7 +116,7 @@ fn run(
         .state_files()
         .unwrap()
         .into_iter()
-        .find(|(name, _)| *name == csr_learner::trainer::state_files::LEARNER)
+        .find(|(name, _)| *name == csr_agent::trainer::state_files::LEARNER)
         .unwrap()
         .1;
     (got, crc32fast::hash(&learner_state))

@@ -1,10 +1,10 @@
 //! HLPS: LESSON's slowness space read through a GP over each episode's recent states, whose
 //! kernel is trained every `hlps.gp_every_episodes` with `phi` fixed
-//! ([`csr_agent::gp_smoothing`]); the actors run the kernel too.
+//! ([`crate::gp_smoothing`]); the actors run the kernel too.
 
-use csr_agent::AgentError;
-use csr_agent::gp_smoothing::GpTrainer;
-use csr_agent::subgoal_space::SubgoalEncoder;
+use crate::AgentError;
+use crate::gp_smoothing::GpTrainer;
+use crate::subgoal_space::SubgoalEncoder;
 use csr_config::Config;
 
 use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
@@ -79,7 +79,7 @@ impl MethodLearner for GpTrainer {
 
     fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         Ok(vec![(
-            csr_agent::networks::SUBGOAL_GP,
+            crate::networks::SUBGOAL_GP,
             self.kernel().to_bytes()?,
         )])
     }

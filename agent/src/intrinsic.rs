@@ -14,7 +14,7 @@
 //! subgoal space, over the segment's visited states `s_{t+1} .. s_{t+k}` (the packed states
 //! `s_{t+1} .. s_{t+k-1}` and the transition's next state).
 
-use csr_agent::AgentError;
+use crate::AgentError;
 
 use crate::replay::Batch;
 use crate::segment::Segment;

@@ -8,15 +8,14 @@
 //! SAC's one policy (`flat`). [`Trainer`] holds what both share (the rate limiter, the
 //! counters, the bundle's stamp) and hands each call to its agent.
 
-use csr_agent::AgentError;
-use csr_agent::device::Backend;
-use csr_agent::networks;
-use csr_agent::state::Persisted;
+use crate::AgentError;
+use crate::device::Backend;
+use crate::networks;
+use crate::state::Persisted;
 use csr_config::Config;
 use csr_protocol::{Bundle, NamedWeights, Shapes};
 use serde::{Deserialize, Serialize};
 
-use crate::LearnerError;
 use crate::assembly::Episode;
 use crate::rate_limiter::{RateLimit, RateLimiter};
 
@@ -166,8 +165,8 @@ impl Trainer {
     /// Fresh networks on `backend` and empty buffers for a run of `config` on a task of `shapes`.
     ///
     /// # Errors
-    /// [`LearnerError::Task`] when the config names no known task.
-    pub fn new(config: &Config, shapes: Shapes, backend: Backend) -> Result<Self, LearnerError> {
+    /// [`AgentError::Task`] when the config names no known task.
+    pub fn new(config: &Config, shapes: Shapes, backend: Backend) -> Result<Self, AgentError> {
         let (agent, updates_per_env_step, warmup_steps) = if config.method.is_hierarchical() {
             let two_level = TwoLevel::new(config, &shapes, backend)?;
             let td3 = &config.td3;
@@ -422,14 +421,14 @@ impl Trainer {
     /// `file` gives the bytes of each of [`state_files`] by name.
     ///
     /// # Errors
-    /// [`LearnerError`] when the config names no known task; a [`RestoreError`] naming the
+    /// [`AgentError`] when the config names no known task; a [`RestoreError`] naming the
     /// file whose bytes do not decode or do not fit this config's shapes.
     pub fn restore(
         config: &Config,
         shapes: Shapes,
         backend: Backend,
         mut file: impl FnMut(&'static str) -> Vec<u8>,
-    ) -> Result<Result<Self, RestoreError>, LearnerError> {
+    ) -> Result<Result<Self, RestoreError>, AgentError> {
         let mut trainer = Self::new(config, shapes, backend)?;
         let counters = match &mut trainer.agent {
             Agent::TwoLevel(two) => two.load_state(&mut file),
@@ -542,8 +541,9 @@ pub(crate) fn load_parts(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use csr_agent::active_exploration::ActiveExploration;
-    use csr_agent::gp_smoothing::GpTrainer;
+    use crate::active_exploration::ActiveExploration;
+    pub(crate) use crate::bench::small_run;
+    use crate::gp_smoothing::GpTrainer;
     use csr_config::{IntrinsicReward, Method};
     use csr_protocol::{HighLevelDecision, WireMessage};
     use rand::rngs::StdRng;
@@ -644,23 +644,6 @@ pub(crate) mod tests {
             terminated: false,
             truncated: true,
         }
-    }
-
-    /// The default config with no warm-up and small networks, for the 4-d point of [`episode`].
-    pub(crate) fn small_run() -> (Config, Shapes) {
-        let mut config = Config::from_toml_str("version = 1", "test.toml").unwrap();
-        config.td3.warmup_steps = 0;
-        config.td3.batch_size = 16;
-        config.td3.hidden = 16;
-        config.hierarchy.subgoal_interval = H;
-        let shapes = Shapes {
-            task: "test".into(),
-            obs_dim: 4,
-            action_dim: 2,
-            goal_dim: 2,
-            subgoal_dim: 2,
-        };
-        (config, shapes)
     }
 
     /// [`small_run`] in which every component trains within a few episodes: the
@@ -902,7 +885,7 @@ pub(crate) mod tests {
         assert!(!keys.contains(&"repr_loss"));
         let graph = two_level(&saved)
             .subgoals
-            .method_state::<csr_agent::adjacency::Adjacency>()
+            .method_state::<crate::adjacency::Adjacency>()
             .unwrap()
             .graph();
         assert!(
@@ -1035,7 +1018,7 @@ pub(crate) mod tests {
         config.hlps.gp_batch_size = 6;
         config.hlps.gp_lr = 0.01;
         let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
-        let initial = csr_agent::gp_smoothing::GpKernel::from_config(&config.hlps);
+        let initial = crate::gp_smoothing::GpKernel::from_config(&config.hlps);
         let kernel = |trainer: &Trainer| {
             two_level(trainer)
                 .subgoals
@@ -1080,7 +1063,7 @@ pub(crate) mod tests {
         assert_eq!(names, networks::in_bundle(Method::Hlps));
         let carried = bundle.network(networks::SUBGOAL_GP).unwrap();
         assert_eq!(
-            csr_agent::gp_smoothing::GpKernel::from_bytes(carried).unwrap(),
+            crate::gp_smoothing::GpKernel::from_bytes(carried).unwrap(),
             trained
         );
         bundle.validate(&shapes).unwrap();

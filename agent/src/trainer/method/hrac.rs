@@ -2,10 +2,10 @@
 //! `adjacency.update_every_episodes` on the explored cells, whose distance beyond `k` steps
 //! of `phi(s)` penalises the high level's subgoals.
 
-use csr_agent::AgentError;
-use csr_agent::adjacency::Adjacency;
-use csr_agent::device::Backend;
-use csr_agent::td3::SubgoalActorTerm;
+use crate::AgentError;
+use crate::adjacency::Adjacency;
+use crate::device::Backend;
+use crate::td3::SubgoalActorTerm;
 use csr_config::Config;
 
 use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
@@ -73,10 +73,7 @@ impl MethodLearner for Adjacency {
     }
 
     fn learner_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
-        Ok(vec![(
-            csr_agent::networks::ADJACENCY,
-            self.network_bytes()?,
-        )])
+        Ok(vec![(crate::networks::ADJACENCY, self.network_bytes()?)])
     }
 
     #[cfg(test)]

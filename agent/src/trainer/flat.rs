@@ -2,12 +2,12 @@
 //! done)` transitions with the task's own reward ([`push_flat`]), and the SAC updates the rate
 //! limiter owes after every episode. No subgoal, no representation, no exploration bonus.
 
-use csr_agent::AgentError;
-use csr_agent::device::Backend;
-use csr_agent::networks;
-use csr_agent::sac::{Sac, SacSpec};
-use csr_agent::state::{self, Persisted, RngState, TrainingRng};
-use csr_agent::td3::Batch as SacBatch;
+use crate::AgentError;
+use crate::device::Backend;
+use crate::networks;
+use crate::sac::{Sac, SacSpec};
+use crate::state::{self, Persisted, RngState, TrainingRng};
+use crate::td3::Batch as SacBatch;
 use csr_config::Config;
 use csr_protocol::Shapes;
 use rand::SeedableRng;

@@ -19,9 +19,9 @@
 //! To do this the high-level replay keeps, per transition, the segment it covers in its `extra`
 //! column, laid out by [`Segment`] ([`crate::segment`]).
 
-use csr_agent::AgentError;
-use csr_agent::subgoal_space;
-use csr_agent::td3::ActionBounds;
+use crate::AgentError;
+use crate::subgoal_space;
+use crate::td3::ActionBounds;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 

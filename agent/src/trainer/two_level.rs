@@ -3,15 +3,15 @@
 //! level, the subgoal space, exploration), their per-episode update round, their networks and
 //! their share of a checkpoint.
 
-use csr_agent::AgentError;
-use csr_agent::counts::{CountSnapshot, VisitCounts};
-use csr_agent::device::Backend;
-use csr_agent::episodes::{Episode as StoredEpisode, EpisodeStore};
-use csr_agent::networks;
-use csr_agent::representation::Representation;
-use csr_agent::rnd::Rnd;
-use csr_agent::state::{self, Persisted, RngState, TrainingRng};
-use csr_agent::td3::{ActionBounds, PolicyNet, Td3};
+use crate::AgentError;
+use crate::counts::{CountSnapshot, VisitCounts};
+use crate::device::Backend;
+use crate::episodes::{Episode as StoredEpisode, EpisodeStore};
+use crate::networks;
+use crate::representation::Representation;
+use crate::rnd::Rnd;
+use crate::state::{self, Persisted, RngState, TrainingRng};
+use crate::td3::{ActionBounds, PolicyNet, Td3};
 use csr_config::{Config, IntrinsicReward};
 use csr_protocol::Shapes;
 use csr_tasks::TaskName;
@@ -25,7 +25,6 @@ use super::{
     Counters, HighLevelSchedule, Learned, Part, Progress, RestoreError, RoundReport, load_parts,
     save_parts, state_files,
 };
-use crate::LearnerError;
 use crate::assembly::Episode;
 use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats};
 use crate::off_policy_correction::OffPolicyCorrection;
@@ -78,7 +77,7 @@ impl TwoLevel {
         config: &Config,
         shapes: &Shapes,
         backend: Backend,
-    ) -> Result<Self, LearnerError> {
+    ) -> Result<Self, AgentError> {
         let seed = config.learner.seed;
         let (obs, act, goal, sub) = (
             shapes.obs_dim,
@@ -485,7 +484,7 @@ fn low_policy_copy(td3: &Td3) -> Result<PolicyNet, AgentError> {
 }
 
 /// The wire form of the visit counts (the actors' `counts_from_wire` is the inverse).
-fn counts_to_wire(snapshot: &csr_agent::counts::CountSnapshot) -> csr_protocol::CountSnapshot {
+fn counts_to_wire(snapshot: &crate::counts::CountSnapshot) -> csr_protocol::CountSnapshot {
     csr_protocol::CountSnapshot {
         cell_size: snapshot.cell_size,
         coords: snapshot

@@ -1,12 +1,12 @@
 //! One episode of the hierarchical agent (and of the flat SAC) on PointMaze-U, checked against
 //! Algorithm 1 and the chunk layout of the wire protocol.
 
-use csr_actor::policies::{Policies, policy_specs};
-use csr_actor::rollout::{EpisodeLabel, Mode, run_episode};
 use csr_agent::device::Backend;
 use csr_agent::networks;
+use csr_agent::policies::{Policies, policy_specs};
 use csr_agent::representation::{CausalEncoder, Representation};
 use csr_agent::rnd::Rnd;
+use csr_agent::rollout::{EpisodeLabel, Mode, run_episode};
 use csr_agent::sac::{Sac, SacPolicy, SacSpec};
 use csr_agent::td3::Td3;
 use csr_config::Config;
@@ -28,7 +28,7 @@ fn config() -> Config {
 
 /// A bundle of freshly initialised networks, at `version` (0 means "act at random").
 fn bundle(config: &Config, task: &Task, version: u64) -> Bundle {
-    let shapes = csr_actor::shapes(config, task);
+    let shapes = csr_agent::policies::shapes(config, task);
     let (low, high) = policy_specs(config, &shapes);
     let backend = Backend::default();
     let low = Td3::new(low.obs_dim, low.bounds, &config.td3, backend, 1);
@@ -121,7 +121,7 @@ fn a_training_episode_follows_algorithm_one_and_the_chunk_layout() {
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
     let bundle = bundle(&config, &task, 1);
     let (chunks, _, steps) = run(&config, &bundle, Mode::Train, 5);
-    let shapes = csr_actor::shapes(&config, &task);
+    let shapes = csr_agent::policies::shapes(&config, &task);
     let encoder = causal_encoder(&config, &bundle);
     let (obs_dim, k, h) = (
         shapes.obs_dim,
@@ -311,7 +311,7 @@ fn a_flat_sac_episode_carries_no_subgoals_and_evaluates_its_mean_action() {
     let mut config = Config::load(path).unwrap();
     config.sac.hidden = 32;
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
-    let shapes = csr_actor::shapes(&config, &task);
+    let shapes = csr_agent::policies::shapes(&config, &task);
     assert_eq!(shapes.subgoal_dim, 0, "the flat agent has no subgoal space");
     let spec = SacSpec {
         obs_dim: shapes.obs_dim + shapes.goal_dim,
@@ -412,7 +412,7 @@ fn hlps_actors_step_subgoals_with_the_gp_over_each_states_window() {
     config.method = csr_config::Method::Hlps;
     (config.exploration.rnd, config.exploration.count) = (false, false);
     let task = csr_tasks::make("pointmaze-u", TaskOptions::default()).unwrap();
-    let shapes = csr_actor::shapes(&config, &task);
+    let shapes = csr_agent::policies::shapes(&config, &task);
     let kernel = GpKernel {
         log_signal: 1.0,
         log_length: 0.0,

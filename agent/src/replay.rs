@@ -22,8 +22,8 @@
 //! 4. builds the TD3 inputs `(s_t, sg_t)` and `(s_{t+1}, sg_{t+1})` with [`concat_rows`].
 //!
 //! ```
-//! use csr_agent::subgoal_space;
-//! use csr_learner::replay::{Batch, ReplayBuffer, ReplaySpec, Transition, concat_rows};
+//! use crate::subgoal_space;
+//! use csr_agent::replay::{Batch, ReplayBuffer, ReplaySpec, Transition, concat_rows};
 //! use rand::{SeedableRng, rngs::StdRng};
 //!
 //! // s has 3 coordinates, the subgoal 2, the action 1.
@@ -69,8 +69,8 @@
 //! each column in storage order, so [`ReplayBuffer::from_bytes`] restores the buffer exactly,
 //! including which slot the next push overwrites and what a seeded sample returns.
 
-use csr_agent::AgentError;
-use csr_agent::state::Persisted;
+use crate::AgentError;
+use crate::state::Persisted;
 use rand::Rng;
 use thiserror::Error;
 

@@ -7,15 +7,15 @@
 //! low-level updates ([`super::Trainer::train_round`]). The one thing it reads of the low level,
 //! its policy for HIRO's correction, is a copy taken at the end of the previous round.
 
-use csr_agent::AgentError;
-use csr_agent::counts::VisitCounts;
-use csr_agent::device::flush_denormals;
-use csr_agent::episodes::EpisodeStore;
-use csr_agent::representation::Representation;
-use csr_agent::rnd::Rnd;
-use csr_agent::state::TrainingRng;
-use csr_agent::subgoal_space::SubgoalEncoder;
-use csr_agent::td3::{Batch as Td3Batch, PolicyNet, Td3};
+use crate::AgentError;
+use crate::counts::VisitCounts;
+use crate::device::flush_denormals;
+use crate::episodes::EpisodeStore;
+use crate::representation::Representation;
+use crate::rnd::Rnd;
+use crate::state::TrainingRng;
+use crate::subgoal_space::SubgoalEncoder;
+use crate::td3::{Batch as Td3Batch, PolicyNet, Td3};
 use csr_config::Config;
 
 use super::method::{MethodLearner, RoundTrigger, Shared};
@@ -277,7 +277,7 @@ impl SubgoalLearner {
                 .sample_transitions(DIAGNOSTIC_STATES, &mut self.rng)
                 .observations;
             let z = self.representation.encode_causal(&states)?;
-            let xy = csr_agent::subgoal_space::xy_rows(&states, self.obs_dim)?;
+            let xy = crate::subgoal_space::xy_rows(&states, self.obs_dim)?;
             let dim = config.representation.causal_dim;
             let grid_z = self.representation.encode_causal(probe.grid_states())?;
             for (term, r2) in [

@@ -1,19 +1,20 @@
 //! The networks and exploration state an actor acts with, built from one learner [`Bundle`]:
 //! a two-level method's ([`TwoLevelPolicies`]) or the flat SAC's ([`FlatPolicy`]).
 
-use csr_agent::AgentError;
-use csr_agent::counts::CountSnapshot as Counts;
-use csr_agent::device::Backend;
-use csr_agent::exploration::{self, Candidates, Exploration, Exploring};
-use csr_agent::gp_smoothing::GpKernel;
-use csr_agent::networks;
-use csr_agent::representation::CausalEncoder;
-use csr_agent::rnd::Rnd;
-use csr_agent::sac::{SacPolicy, SacSpec};
-use csr_agent::subgoal_space::{self, SubgoalEncoder, SubgoalTrack};
-use csr_agent::td3::{ActionBounds, PolicyNet, PolicySpec};
+use crate::AgentError;
+use crate::counts::CountSnapshot as Counts;
+use crate::device::Backend;
+use crate::exploration::{self, Candidates, Exploration, Exploring};
+use crate::gp_smoothing::GpKernel;
+use crate::networks;
+use crate::representation::CausalEncoder;
+use crate::rnd::Rnd;
+use crate::sac::{SacPolicy, SacSpec};
+use crate::subgoal_space::{self, SubgoalEncoder, SubgoalTrack};
+use crate::td3::{ActionBounds, PolicyNet, PolicySpec};
 use csr_config::{Config, Method};
 use csr_protocol::{Bundle, CountSnapshot, Shapes, SubgoalCandidates};
+use csr_tasks::Task;
 use rand::rngs::StdRng;
 
 /// The policy-side specs of both levels, as the config and the task shapes give them.
@@ -29,6 +30,18 @@ pub fn policy_specs(config: &Config, shapes: &Shapes) -> (PolicySpec, PolicySpec
         bounds: ActionBounds::symmetric(shapes.subgoal_dim, config.hierarchy.subgoal_range),
     };
     (low, high)
+}
+
+/// The task and model shapes of a run of `config` on `task`: what both sides check.
+pub fn shapes(config: &Config, task: &Task) -> Shapes {
+    let spec = task.spec();
+    Shapes {
+        task: config.task.name.clone(),
+        obs_dim: spec.obs_dim,
+        action_dim: spec.action_dim,
+        goal_dim: spec.goal_dim,
+        subgoal_dim: config.subgoal_dim(),
+    }
 }
 
 /// Converts the wire form of the visit counts into the agent's.
@@ -249,7 +262,7 @@ impl TwoLevelPolicies {
     }
 
     /// The subgoal-space coordinates of `s`, the next state of the episode that `track`
-    /// follows: `phi_c(s)` or the robot's xy ([`csr_agent::subgoal_space`]), with HLPS's GP
+    /// follows: `phi_c(s)` or the robot's xy ([`crate::subgoal_space`]), with HLPS's GP
     /// over the states before it.
     pub fn encode_next(&self, track: &mut SubgoalTrack, obs: &[f32]) -> Vec<f32> {
         track

@@ -2,7 +2,7 @@
 //!
 //! The low-level replay keeps raw states `s_t, s_{t+1}` and the subgoal `sg_t` the actor saw.
 //! At sample time, with the learner's current `phi_c` (HLPS: read through its GP over each
-//! state and the ones before it, [`csr_agent::gp_smoothing`]):
+//! state and the ones before it, [`crate::gp_smoothing`]):
 //!
 //! ```text
 //! sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1})            (subgoal transition)
@@ -13,9 +13,9 @@
 //! With `hierarchy.low_level_sees_xy = false` the robot's xy in `s_t` and `s_{t+1}` of the
 //! TD3 inputs is 0 ([`subgoal_space::low_level_view`]); the relabelling reads the whole states.
 
-use csr_agent::AgentError;
-use csr_agent::subgoal_space::{self, SubgoalEncoder};
-use csr_agent::td3::Batch as Td3Batch;
+use crate::AgentError;
+use crate::subgoal_space::{self, SubgoalEncoder};
+use crate::td3::Batch as Td3Batch;
 use rand::Rng;
 
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec, concat_rows};
@@ -136,9 +136,9 @@ impl LowLevelBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::device::Backend;
     use crate::replay::{ReplaySpec, Transition};
-    use csr_agent::device::Backend;
-    use csr_agent::representation::Representation;
+    use crate::representation::Representation;
     use csr_config::{RepresentationConfig, SubgoalSpace};
     use rand::SeedableRng;
     use rand::rngs::StdRng;
@@ -201,7 +201,7 @@ mod tests {
         // One episode of five xy states pushed in order; with the GP over windows of 3, the
         // relabelled reward of every sampled row must be the one the episode's whole
         // trajectory gives: -||sg_t + z_t - z_{t+1}||, z = encode_trajectory(episode).
-        use csr_agent::gp_smoothing::GpKernel;
+        use crate::gp_smoothing::GpKernel;
         let config = RepresentationConfig {
             subgoal_space: SubgoalSpace::Xy,
             ..RepresentationConfig::default()

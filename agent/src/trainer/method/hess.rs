@@ -3,8 +3,8 @@
 //! each representation round), the potential of missed subgoals, and the scored candidates
 //! the actors explore toward.
 
-use csr_agent::AgentError;
-use csr_agent::active_exploration::ActiveExploration;
+use crate::AgentError;
+use crate::active_exploration::ActiveExploration;
 use csr_config::Config;
 
 use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
