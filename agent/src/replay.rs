@@ -22,7 +22,7 @@
 //! 4. builds the TD3 inputs `(s_t, sg_t)` and `(s_{t+1}, sg_{t+1})` with [`concat_rows`].
 //!
 //! ```
-//! use crate::subgoal_space;
+//! use csr_agent::subgoal_space;
 //! use csr_agent::replay::{Batch, ReplayBuffer, ReplaySpec, Transition, concat_rows};
 //! use rand::{SeedableRng, rngs::StdRng};
 //!
