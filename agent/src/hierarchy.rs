@@ -2,7 +2,7 @@
 //!
 //! The low-level replay keeps raw states `s_t, s_{t+1}` and the subgoal `sg_t` the actor saw.
 //! At sample time, with the learner's current `phi_c` (HLPS: read through its GP over each
-//! state and the ones before it, [`crate::gp_smoothing`]):
+//! state and the ones before it, [`crate::method::hlps::gp_smoothing`]):
 //!
 //! ```text
 //! sg_{t+1} = sg_t + phi_c(s_t) - phi_c(s_{t+1})            (subgoal transition)
@@ -201,7 +201,7 @@ mod tests {
         // One episode of five xy states pushed in order; with the GP over windows of 3, the
         // relabelled reward of every sampled row must be the one the episode's whole
         // trajectory gives: -||sg_t + z_t - z_{t+1}||, z = encode_trajectory(episode).
-        use crate::gp_smoothing::GpKernel;
+        use crate::method::hlps::gp_smoothing::GpKernel;
         let config = RepresentationConfig {
             subgoal_space: SubgoalSpace::Xy,
             ..RepresentationConfig::default()

@@ -47,9 +47,7 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod active_exploration;
 pub mod adam;
-pub mod adjacency;
 pub mod assembly;
 pub mod bench;
 pub mod counts;
@@ -58,10 +56,10 @@ pub mod diagnostics;
 pub mod episodes;
 pub mod error;
 pub mod exploration;
-pub mod gp_smoothing;
 pub mod hierarchy;
 pub mod intrinsic;
 pub mod loss;
+pub mod method;
 pub mod networks;
 pub mod nn;
 pub mod off_policy_correction;
@@ -72,7 +70,6 @@ pub mod representation;
 pub mod rnd;
 pub mod rollback;
 pub mod rollout;
-pub mod sac;
 pub mod segment;
 pub mod state;
 pub mod subgoal_space;

@@ -1,8 +1,6 @@
-//! The names of the methods' networks, the one list that the learner's bundle and checkpoint,
+//! The names of the methods' networks, the one list of names that the learner's bundle and checkpoint,
 //! the actor's networks and `csr eval` share: a bundle carries each network under its name, and
 //! a checkpoint stores it as `<name>.bpk` ([`file_name`]).
-
-use csr_config::Method;
 
 /// `pi_l`.
 pub const LOW_ACTOR: &str = "low_actor";
@@ -16,14 +14,15 @@ pub const RND_PREDICTOR: &str = "rnd_predictor";
 pub const RND_TARGET: &str = "rnd_target";
 
 /// HLPS's GP kernel over the subgoal space (`method = "hlps"`: its three parameters,
-/// [`crate::gp_smoothing::GpKernel::to_bytes`]).
+/// [`crate::method::hlps::gp_smoothing::GpKernel::to_bytes`]).
 pub const SUBGOAL_GP: &str = "subgoal_gp";
 
 /// The flat SAC's policy (`method = "sac"`).
 pub const SAC_ACTOR: &str = "sac_actor";
 
 /// Every network a two-level method's bundle carries to actors, in the order the learner puts
-/// them in.
+/// them in; a method whose actors run more puts its own after them
+/// ([`crate::method::bundle_networks`]).
 pub const IN_BUNDLE: [&str; 5] = [
     LOW_ACTOR,
     HIGH_ACTOR,
@@ -31,28 +30,6 @@ pub const IN_BUNDLE: [&str; 5] = [
     RND_PREDICTOR,
     RND_TARGET,
 ];
-
-/// Every network HLPS's bundle carries: the two-level ones and its GP kernel.
-pub const IN_HLPS_BUNDLE: [&str; 6] = [
-    LOW_ACTOR,
-    HIGH_ACTOR,
-    CAUSAL_ENCODER,
-    RND_PREDICTOR,
-    RND_TARGET,
-    SUBGOAL_GP,
-];
-
-/// Every network the flat SAC's bundle carries.
-pub const IN_FLAT_BUNDLE: [&str; 1] = [SAC_ACTOR];
-
-/// The networks a bundle of `method` carries, in order.
-pub fn in_bundle(method: Method) -> &'static [&'static str] {
-    match method {
-        Method::Sac => &IN_FLAT_BUNDLE,
-        Method::Hlps => &IN_HLPS_BUNDLE,
-        Method::Csr | Method::Lesson | Method::Hrac | Method::Hess => &IN_BUNDLE,
-    }
-}
 
 /// The low level's twin critic (learner only).
 pub const LOW_CRITIC: &str = "low_critic";

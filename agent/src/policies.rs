@@ -2,18 +2,17 @@
 //! a two-level method's ([`TwoLevelPolicies`]) or the flat SAC's ([`FlatPolicy`]).
 
 use crate::AgentError;
-use crate::counts::CountSnapshot as Counts;
 use crate::device::Backend;
-use crate::exploration::{self, Candidates, Exploration, Exploring};
-use crate::gp_smoothing::GpKernel;
+use crate::exploration::{Exploration, Exploring};
+use crate::method;
+use crate::method::sac::{SacPolicy, SacSpec};
 use crate::networks;
 use crate::representation::CausalEncoder;
 use crate::rnd::Rnd;
-use crate::sac::{SacPolicy, SacSpec};
 use crate::subgoal_space::{self, SubgoalEncoder, SubgoalTrack};
 use crate::td3::{ActionBounds, PolicyNet, PolicySpec};
-use csr_config::{Config, Method};
-use csr_protocol::{Bundle, CountSnapshot, Shapes, SubgoalCandidates};
+use csr_config::Config;
+use csr_protocol::{Bundle, Shapes};
 use csr_tasks::Task;
 use rand::rngs::StdRng;
 
@@ -41,30 +40,6 @@ pub fn shapes(config: &Config, task: &Task) -> Shapes {
         action_dim: spec.action_dim,
         goal_dim: spec.goal_dim,
         subgoal_dim: config.subgoal_dim(),
-    }
-}
-
-/// Converts the wire form of the visit counts into the agent's.
-pub fn counts_from_wire(snapshot: &CountSnapshot, dim: usize) -> Counts {
-    Counts {
-        dim,
-        cell_size: snapshot.cell_size,
-        cells: snapshot
-            .coords
-            .chunks_exact(dim)
-            .zip(&snapshot.counts)
-            .map(|(cell, &n)| (cell.to_vec(), n))
-            .collect(),
-    }
-}
-
-/// Converts the wire form of HESS's scored candidates into the agent's.
-pub fn candidates_from_wire(candidates: &SubgoalCandidates) -> Candidates {
-    Candidates {
-        points: candidates.points.clone(),
-        scores: candidates.scores.clone(),
-        probability: candidates.probability,
-        push: candidates.push,
     }
 }
 
@@ -208,30 +183,22 @@ impl TwoLevelPolicies {
         let mut rnd = Rnd::new(&config.exploration, bundle.shapes.subgoal_dim, backend, 0);
         rnd.load_predictor(network(networks::RND_PREDICTOR)?)?;
         rnd.load_target(network(networks::RND_TARGET)?)?;
-        let counts = counts_from_wire(&bundle.counts, bundle.shapes.subgoal_dim);
         let phi_c = CausalEncoder::from_bytes(
             &config.representation,
             bundle.shapes.obs_dim,
             network(networks::CAUSAL_ENCODER)?,
             backend,
         )?;
-        let mut subgoals = SubgoalEncoder::new(config.representation.subgoal_space, phi_c);
-        if config.method == Method::Hlps {
-            let kernel =
-                GpKernel::from_bytes(network(networks::SUBGOAL_GP)?)?.within(&config.hlps)?;
-            subgoals = subgoals.with_smoothing(kernel, config.hlps.window);
-        }
+        let method = method::of(config.method);
+        let phi = SubgoalEncoder::new(config.representation.subgoal_space, phi_c);
+        let subgoals = method.subgoal_encoder(config, bundle, phi)?;
         let mut policies = Self {
             version: bundle.version,
             low: PolicyNet::from_bytes(low_spec, network(networks::LOW_ACTOR)?, backend)?,
             high: PolicyNet::from_bytes(high_spec, network(networks::HIGH_ACTOR)?, backend)?,
             subgoals,
             rnd,
-            exploration: exploration::for_method(
-                config,
-                &counts,
-                candidates_from_wire(&bundle.candidates),
-            ),
+            exploration: method.exploration(config, bundle),
             input: Vec::new(),
             low_sees_xy: config.hierarchy.low_level_sees_xy,
         };

@@ -9,7 +9,7 @@
 use csr_config::SubgoalSpace;
 
 use crate::AgentError;
-use crate::gp_smoothing::GpKernel;
+use crate::method::hlps::gp_smoothing::GpKernel;
 use crate::representation::{CausalEncoder, row_count};
 
 /// The subgoal-space coordinates of row-major observations: `phi_c(s)` for
@@ -54,7 +54,7 @@ impl SubgoalEncoder {
     }
 
     /// This map read through HLPS's GP of `kernel` over windows of `window` states
-    /// ([`crate::gp_smoothing`]).
+    /// ([`crate::method::hlps::gp_smoothing`]).
     pub fn with_smoothing(self, kernel: GpKernel, window: usize) -> Self {
         Self {
             smoothing: Some((kernel, window.max(1))),

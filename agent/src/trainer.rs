@@ -21,8 +21,7 @@ use crate::rate_limiter::{RateLimit, RateLimiter};
 
 mod flat;
 mod low_level;
-mod method;
-mod subgoal_learner;
+pub(crate) mod subgoal_learner;
 mod two_level;
 
 use flat::FlatLearner;
@@ -115,15 +114,15 @@ impl Progress {
 
 /// Running mean of a loss over a round.
 #[derive(Default)]
-struct Mean(f64, u32);
+pub(crate) struct Mean(f64, u32);
 
 impl Mean {
-    fn add(&mut self, value: f32) {
+    pub(crate) fn add(&mut self, value: f32) {
         self.0 += f64::from(value);
         self.1 += 1;
     }
 
-    fn push_to(&self, key: &'static str, out: &mut Vec<(&'static str, f32)>) {
+    pub(crate) fn push_to(&self, key: &'static str, out: &mut Vec<(&'static str, f32)>) {
         if self.1 > 0 {
             out.push((key, (self.0 / f64::from(self.1)) as f32));
         }
@@ -316,7 +315,7 @@ impl Trainer {
         })
     }
 
-    /// The networks actors run, by name, in [`networks::in_bundle`]'s order: the one list of
+    /// The networks actors run, by name, in [`crate::method::bundle_networks`]'s order: the one list of
     /// what a bundle carries (a checkpoint stores the same ones).
     fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         match &self.agent {
@@ -541,9 +540,9 @@ pub(crate) fn load_parts(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::active_exploration::ActiveExploration;
     pub(crate) use crate::bench::small_run;
-    use crate::gp_smoothing::GpTrainer;
+    use crate::method::hess::active_exploration::ActiveExploration;
+    use crate::method::hlps::gp_smoothing::GpTrainer;
     use csr_config::{IntrinsicReward, Method};
     use csr_protocol::{HighLevelDecision, WireMessage};
     use rand::rngs::StdRng;
@@ -885,7 +884,7 @@ pub(crate) mod tests {
         assert!(!keys.contains(&"repr_loss"));
         let graph = two_level(&saved)
             .subgoals
-            .method_state::<crate::adjacency::Adjacency>()
+            .method_state::<crate::method::hrac::adjacency::Adjacency>()
             .unwrap()
             .graph();
         assert!(
@@ -1018,7 +1017,7 @@ pub(crate) mod tests {
         config.hlps.gp_batch_size = 6;
         config.hlps.gp_lr = 0.01;
         let mut saved = Trainer::new(&config, shapes.clone(), Backend::default()).unwrap();
-        let initial = crate::gp_smoothing::GpKernel::from_config(&config.hlps);
+        let initial = crate::method::hlps::gp_smoothing::GpKernel::from_config(&config.hlps);
         let kernel = |trainer: &Trainer| {
             two_level(trainer)
                 .subgoals
@@ -1060,10 +1059,10 @@ pub(crate) mod tests {
         );
         let bundle = saved.bundle().unwrap();
         let names: Vec<&str> = bundle.networks.iter().map(|n| n.name.as_str()).collect();
-        assert_eq!(names, networks::in_bundle(Method::Hlps));
+        assert_eq!(names, crate::method::bundle_networks(Method::Hlps));
         let carried = bundle.network(networks::SUBGOAL_GP).unwrap();
         assert_eq!(
-            crate::gp_smoothing::GpKernel::from_bytes(carried).unwrap(),
+            crate::method::hlps::gp_smoothing::GpKernel::from_bytes(carried).unwrap(),
             trained
         );
         bundle.validate(&shapes).unwrap();
@@ -1176,7 +1175,7 @@ pub(crate) mod tests {
         let bundle = saved.bundle().unwrap();
         assert_eq!(bundle.method, "sac");
         let names: Vec<&str> = bundle.networks.iter().map(|n| n.name.as_str()).collect();
-        assert_eq!(names, networks::in_bundle(Method::Sac));
+        assert_eq!(names, crate::method::bundle_networks(Method::Sac));
         bundle.validate(saved.shapes()).unwrap();
         let files: Vec<String> = saved
             .network_files()

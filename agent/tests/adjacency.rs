@@ -3,9 +3,9 @@
 //! actor, and its state round trip.
 
 use burn::tensor::{Tensor, TensorData};
-use csr_agent::adjacency::{Adjacency, AdjacencyGraph};
 use csr_agent::device::Backend;
 use csr_agent::loss;
+use csr_agent::method::hrac::adjacency::{Adjacency, AdjacencyGraph};
 use csr_agent::state::Persisted;
 use csr_agent::td3::{ActionBounds, Batch, Td3};
 use csr_config::{AdjacencyConfig, Td3Config};

@@ -2,12 +2,12 @@
 //! Algorithm 1 and the chunk layout of the wire protocol.
 
 use csr_agent::device::Backend;
+use csr_agent::method::sac::{Sac, SacPolicy, SacSpec};
 use csr_agent::networks;
 use csr_agent::policies::{Policies, policy_specs};
 use csr_agent::representation::{CausalEncoder, Representation};
 use csr_agent::rnd::Rnd;
 use csr_agent::rollout::{EpisodeLabel, Mode, run_episode};
-use csr_agent::sac::{Sac, SacPolicy, SacSpec};
 use csr_agent::td3::Td3;
 use csr_config::Config;
 use csr_protocol::{
@@ -406,7 +406,7 @@ fn hess_actors_aim_at_the_lowest_scored_candidate_in_reach_and_say_which() {
 
 #[test]
 fn hlps_actors_step_subgoals_with_the_gp_over_each_states_window() {
-    use csr_agent::gp_smoothing::GpKernel;
+    use csr_agent::method::hlps::gp_smoothing::GpKernel;
     use csr_agent::subgoal_space::SubgoalEncoder;
     let mut config = config();
     config.method = csr_config::Method::Hlps;

@@ -4,7 +4,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use csr_agent::device::Backend;
 use csr_agent::loss::{squashed_gaussian_log_prob, temperature_loss};
-use csr_agent::sac::{Sac, SacPolicy, SacSpec};
+use csr_agent::method::sac::{Sac, SacPolicy, SacSpec};
 use csr_agent::state::Persisted;
 use csr_agent::td3::Batch;
 use csr_config::SacConfig;

@@ -411,7 +411,7 @@ pub fn load_bundle(dir: &Path, config: &Config, shapes: Shapes) -> Result<Bundle
         shapes,
         method: config.method.name().into(),
         networks: NamedWeights::list(
-            networks::in_bundle(config.method)
+            csr_agent::method::bundle_networks(config.method)
                 .iter()
                 .map(|&name| Ok((name, read(&networks::file_name(name))?)))
                 .collect::<Result<Vec<_>, CheckpointError>>()?,

@@ -203,9 +203,9 @@ impl Panel {
         let z = encoder.encode_rows(states)?;
         let state = checkpoint::read_state(folder)?;
         let run = run_name(folder);
-        // HLPS's coordinates read the states before each one; a grid of states has none, so
-        // its panel is phi before the GP, and says so.
-        let before_gp = if config.method == csr_config::Method::Hlps {
+        // A method whose coordinates read the states before each one (HLPS's GP): a grid of
+        // states has none, so its panel is phi before that reading, and says so.
+        let before_gp = if csr_agent::method::reads_recent_states(config.method) {
             ", phi before the GP"
         } else {
             ""

@@ -4,8 +4,8 @@
 
 use crate::AgentError;
 use crate::device::Backend;
+use crate::method::sac::{Sac, SacSpec};
 use crate::networks;
-use crate::sac::{Sac, SacSpec};
 use crate::state::{self, Persisted, RngState, TrainingRng};
 use crate::td3::Batch as SacBatch;
 use csr_config::Config;
@@ -98,7 +98,7 @@ impl FlatLearner {
         })
     }
 
-    /// The networks actors run, by name ([`networks::IN_FLAT_BUNDLE`]).
+    /// The networks actors run, by name ([`crate::method::bundle_networks`]).
     pub(super) fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         Ok(vec![(networks::SAC_ACTOR, self.sac.actor_bytes()?)])
     }

@@ -1,7 +1,7 @@
 //! Everything of an update round but the low-level TD3 (Algorithm 1, lines 17-22): the
 //! high-level TD3, the representation every `f` episodes (then the visit counts follow
 //! `phi_c`) and RND every `f_R` episodes, with the replay and episode store they sample; then
-//! the method's own round, where it has one ([`super::method`]).
+//! the method's own round, where it has one ([`crate::method`]).
 //!
 //! None of it touches the low level's state, so it can run on a thread of its own beside the
 //! low-level updates ([`super::Trainer::train_round`]). The one thing it reads of the low level,
@@ -18,10 +18,10 @@ use crate::subgoal_space::SubgoalEncoder;
 use crate::td3::{Batch as Td3Batch, PolicyNet, Td3};
 use csr_config::Config;
 
-use super::method::{MethodLearner, RoundTrigger, Shared};
 use super::{DIAGNOSTIC_STATES, Mean};
 use crate::diagnostics::{MazeProbe, SubgoalStats, affine_r2};
 use crate::intrinsic;
+use crate::method::{MethodLearner, RoundTrigger, Shared};
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::segment::Segment;
@@ -42,17 +42,17 @@ pub(super) struct SubgoalWork {
 
 /// What it did: the round report's share.
 #[derive(Debug, Default)]
-pub(super) struct SubgoalRound {
-    pub(super) high_updates: u64,
-    pub(super) losses: Vec<(&'static str, f32)>,
-    pub(super) diagnostics: Vec<(&'static str, f32)>,
+pub(crate) struct SubgoalRound {
+    pub(crate) high_updates: u64,
+    pub(crate) losses: Vec<(&'static str, f32)>,
+    pub(crate) diagnostics: Vec<(&'static str, f32)>,
     /// Training success by the goal's distance from the start ([`MazeProbe::drain_into`]).
-    pub(super) success_by_goal_distance: Vec<(usize, f32)>,
-    pub(super) representation_updated: bool,
-    pub(super) rnd_updated: bool,
+    pub(crate) success_by_goal_distance: Vec<(usize, f32)>,
+    pub(crate) representation_updated: bool,
+    pub(crate) rnd_updated: bool,
     /// The map from states to subgoal coordinates changed: the representation's round or the
     /// method's.
-    pub(super) subgoal_map_changed: bool,
+    pub(crate) subgoal_map_changed: bool,
 }
 
 /// The high level, the representation and RND, with what they learn from.

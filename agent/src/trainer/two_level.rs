@@ -19,7 +19,6 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use super::low_level::LowLevelLearner;
-use super::method;
 use super::subgoal_learner::{SubgoalLearner, SubgoalWork};
 use super::{
     Counters, HighLevelSchedule, Learned, Part, Progress, RestoreError, RoundReport, load_parts,
@@ -27,6 +26,7 @@ use super::{
 };
 use crate::assembly::Episode;
 use crate::diagnostics::{GRID_POINTS_PER_CELL, GoalTally, MazeProbe, SubgoalStats};
+use crate::method;
 use crate::off_policy_correction::OffPolicyCorrection;
 use crate::replay::{Batch, ReplayBuffer, ReplaySpec};
 use crate::segment::Segment;
@@ -144,7 +144,7 @@ impl TwoLevel {
             representation,
             rnd: Rnd::new(&config.exploration, sub, backend, seed + 3),
             counts: VisitCounts::new(sub, config.exploration.count_cell_size),
-            method: method::for_config(config, sub, backend, seed),
+            method: method::of(config.method).learner(config, sub, backend, seed),
             store: EpisodeStore::new(obs, act, config.learner.episode_store_episodes),
             segment,
             recompute_intrinsic,
@@ -272,7 +272,7 @@ impl TwoLevel {
         })
     }
 
-    /// The networks actors run, by name, in [`networks::in_bundle`]'s order: the one list of
+    /// The networks actors run, by name, in [`method::bundle_networks`]'s order: the one list of
     /// what a bundle carries (a checkpoint stores the same ones).
     pub(super) fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
         let subgoals = &self.subgoals;

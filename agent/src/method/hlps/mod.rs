@@ -1,18 +1,73 @@
 //! HLPS: LESSON's slowness space read through a GP over each episode's recent states, whose
 //! kernel is trained every `hlps.gp_every_episodes` with `phi` fixed
-//! ([`crate::gp_smoothing`]); the actors run the kernel too.
+//! ([`crate::method::hlps::gp_smoothing`]); the actors run the kernel too.
 
 use crate::AgentError;
-use crate::gp_smoothing::GpTrainer;
 use crate::subgoal_space::SubgoalEncoder;
 use csr_config::Config;
 
-use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
+pub mod gp_smoothing;
+
+use csr_protocol::Bundle;
+use gp_smoothing::{GpKernel, GpTrainer};
+
+use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
+use crate::device::Backend;
+use crate::networks::{self, CAUSAL_ENCODER, HIGH_ACTOR, LOW_ACTOR, RND_PREDICTOR, RND_TARGET};
 use crate::trainer::subgoal_learner::SubgoalRound;
 use crate::trainer::{Learned, Mean, state_files};
 
+/// HLPS: the shared machinery with LESSON's slowness space read through its GP kernel, which
+/// its learner trains and its bundle carries to the actors.
+pub(crate) struct Hlps;
+
+/// Every network HLPS's bundle carries: the two-level ones and its GP kernel.
+const IN_BUNDLE: [&str; 6] = [
+    LOW_ACTOR,
+    HIGH_ACTOR,
+    CAUSAL_ENCODER,
+    RND_PREDICTOR,
+    RND_TARGET,
+    networks::SUBGOAL_GP,
+];
+
+impl Method for Hlps {
+    fn bundle_networks(&self) -> &'static [&'static str] {
+        &IN_BUNDLE
+    }
+
+    fn learner(
+        &self,
+        config: &Config,
+        _dim: usize,
+        _backend: Backend,
+        _seed: u64,
+    ) -> Option<Box<dyn MethodLearner>> {
+        Some(Box::new(new(config)))
+    }
+
+    /// `phi_c` read through the bundle's kernel (refused outside `hlps`'s bounds) over each
+    /// state's `hlps.window` recent ones.
+    fn subgoal_encoder(
+        &self,
+        config: &Config,
+        bundle: &Bundle,
+        phi: SubgoalEncoder,
+    ) -> Result<SubgoalEncoder, AgentError> {
+        let bytes = bundle.network(networks::SUBGOAL_GP).ok_or_else(|| {
+            AgentError::Bundle(format!("it carries no network {:?}", networks::SUBGOAL_GP))
+        })?;
+        let kernel = GpKernel::from_bytes(bytes)?.within(&config.hlps)?;
+        Ok(phi.with_smoothing(kernel, config.hlps.window))
+    }
+
+    fn reads_recent_states(&self) -> bool {
+        true
+    }
+}
+
 /// HLPS's kernel at its configured start and its optimiser.
-pub(super) fn new(config: &Config) -> GpTrainer {
+fn new(config: &Config) -> GpTrainer {
     GpTrainer::new(&config.hlps)
 }
 
@@ -78,10 +133,7 @@ impl MethodLearner for GpTrainer {
     }
 
     fn bundle_networks(&self) -> Result<Vec<(&'static str, Vec<u8>)>, AgentError> {
-        Ok(vec![(
-            crate::networks::SUBGOAL_GP,
-            self.kernel().to_bytes()?,
-        )])
+        Ok(vec![(networks::SUBGOAL_GP, self.kernel().to_bytes()?)])
     }
 
     #[cfg(test)]

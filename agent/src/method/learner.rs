@@ -1,36 +1,29 @@
-//! The seam between the shared two-level learner and what a hierarchical method adds to it.
-//!
-//! CSR and LESSON are the shared machinery alone (the representation's objective is their
-//! difference, set by the config's coefficients); HRAC, HESS and HLPS each add one
-//! [`MethodLearner`]: its state, what an episode tells it, its own round, and what it puts
-//! into the high level's actor loss, the subgoal map, a bundle and a checkpoint. [`for_config`]
-//! is the one place that maps the config's `method` to it.
-
-mod hess;
-mod hlps;
-mod hrac;
+//! A method's part of the two-level learner: CSR and LESSON are the shared machinery alone
+//! (the representation's objective is their difference, set by the config's coefficients);
+//! HRAC, HESS and HLPS each add one [`MethodLearner`]: its state, what an episode tells it,
+//! its own round, and what it puts into the high level's actor loss, the subgoal map, a
+//! bundle and a checkpoint (its `learner` hook builds it).
 
 #[cfg(test)]
 use std::any::Any;
 
 use crate::AgentError;
 use crate::counts::VisitCounts;
-use crate::device::Backend;
 use crate::episodes::EpisodeStore;
 use crate::representation::Representation;
 use crate::state::{Persisted, TrainingRng};
 use crate::subgoal_space::SubgoalEncoder;
 use crate::td3::SubgoalActorTerm;
-use csr_config::{Config, Method};
+use csr_config::Config;
 
-use super::Learned;
-use super::subgoal_learner::SubgoalRound;
 use crate::assembly::Episode;
+use crate::trainer::Learned;
+use crate::trainer::subgoal_learner::SubgoalRound;
 
 /// What a method adds to the two-level learner. Each hook's default is "nothing", so a
 /// method implements the ones it uses.
-pub(super) trait MethodLearner: Persisted + Send {
-    /// Its file in a checkpoint ([`super::state_files`]), and whether an update round changes
+pub(crate) trait MethodLearner: Persisted + Send {
+    /// Its file in a checkpoint ([`crate::trainer::state_files`]), and whether an update round changes
     /// it or only the data does.
     fn saved_as(&self) -> (&'static str, Learned);
 
@@ -93,47 +86,31 @@ pub(super) trait MethodLearner: Persisted + Send {
 }
 
 /// What a method's round reads of the shared learner.
-pub(super) struct Shared<'a> {
-    pub(super) config: &'a Config,
-    pub(super) obs_dim: usize,
-    pub(super) store: &'a EpisodeStore,
-    pub(super) representation: &'a Representation,
-    pub(super) counts: &'a VisitCounts,
-    pub(super) rng: &'a mut TrainingRng,
+pub(crate) struct Shared<'a> {
+    pub(crate) config: &'a Config,
+    pub(crate) obs_dim: usize,
+    pub(crate) store: &'a EpisodeStore,
+    pub(crate) representation: &'a Representation,
+    pub(crate) counts: &'a VisitCounts,
+    pub(crate) rng: &'a mut TrainingRng,
 }
 
 /// What might make a method's round run.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct RoundTrigger {
+pub(crate) struct RoundTrigger {
     /// The episodes received so far, this round's included.
-    pub(super) episodes: u64,
+    pub(crate) episodes: u64,
     /// This round trained the representation (`phi` changed).
-    pub(super) representation_updated: bool,
+    pub(crate) representation_updated: bool,
 }
 
 /// What a method's round did.
 #[derive(Debug, Default, Clone, Copy)]
-pub(super) struct MethodRound {
+pub(crate) struct MethodRound {
     /// It ran (and, for a method whose subgoal space is fixed, takes the representation
     /// round's place in reporting the episodes' subgoal statistics).
-    pub(super) ran: bool,
+    pub(crate) ran: bool,
     /// It changed the map from states to subgoal coordinates, which the low level must then
     /// be handed again.
-    pub(super) subgoal_map_changed: bool,
-}
-
-/// The method of `config`'s part of the learner, for a subgoal space of `dim` coordinates:
-/// the one registry of methods. `seed` is the run's.
-pub(super) fn for_config(
-    config: &Config,
-    dim: usize,
-    backend: Backend,
-    seed: u64,
-) -> Option<Box<dyn MethodLearner>> {
-    match config.method {
-        Method::Csr | Method::Lesson | Method::Sac => None,
-        Method::Hrac => Some(Box::new(hrac::new(config, dim, backend, seed))),
-        Method::Hess => Some(Box::new(hess::new(config, dim))),
-        Method::Hlps => Some(Box::new(hlps::new(config))),
-    }
+    pub(crate) subgoal_map_changed: bool,
 }

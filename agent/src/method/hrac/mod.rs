@@ -3,18 +3,37 @@
 //! of `phi(s)` penalises the high level's subgoals.
 
 use crate::AgentError;
-use crate::adjacency::Adjacency;
 use crate::device::Backend;
 use crate::td3::SubgoalActorTerm;
 use csr_config::Config;
 
-use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
+pub mod adjacency;
+
+use adjacency::Adjacency;
+
+use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
 use crate::assembly::Episode;
 use crate::trainer::subgoal_learner::SubgoalRound;
 use crate::trainer::{Learned, state_files};
 
+/// HRAC: the shared machinery with the robot's xy as its subgoal space and its adjacency
+/// network on the learner.
+pub(crate) struct Hrac;
+
+impl Method for Hrac {
+    fn learner(
+        &self,
+        config: &Config,
+        dim: usize,
+        backend: Backend,
+        seed: u64,
+    ) -> Option<Box<dyn MethodLearner>> {
+        Some(Box::new(new(config, dim, backend, seed)))
+    }
+}
+
 /// HRAC's adjacency network and graph over a subgoal space of `dim` coordinates.
-pub(super) fn new(config: &Config, dim: usize, backend: Backend, seed: u64) -> Adjacency {
+fn new(config: &Config, dim: usize, backend: Backend, seed: u64) -> Adjacency {
     let interval = config.hierarchy.subgoal_interval;
     Adjacency::new(&config.adjacency, dim, interval, backend, seed + 6)
 }

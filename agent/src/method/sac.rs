@@ -8,6 +8,21 @@
 //! does. [`SacPolicy`] is the inference-only actor that actor processes run per step; the
 //! losses are in [`crate::loss`] (`squashed_gaussian_log_prob`, `temperature_loss`).
 
+use super::Method;
+use crate::networks;
+
+/// The flat SAC baseline: one policy, no subgoals; the trainer's flat agent learns it.
+pub(crate) struct FlatSac;
+
+/// Every network the flat SAC's bundle carries.
+const IN_BUNDLE: [&str; 1] = [networks::SAC_ACTOR];
+
+impl Method for FlatSac {
+    fn bundle_networks(&self) -> &'static [&'static str] {
+        &IN_BUNDLE
+    }
+}
+
 use burn::module::{Module, Param};
 use burn::nn::{Linear, LinearConfig};
 use burn::optim::{GradientsParams, ModuleOptimizer};

@@ -4,21 +4,55 @@
 //! the actors explore toward.
 
 use crate::AgentError;
-use crate::active_exploration::ActiveExploration;
 use csr_config::Config;
 
-use super::{MethodLearner, MethodRound, RoundTrigger, Shared};
+pub mod active_exploration;
+mod exploration;
+
+pub use exploration::{CandidateExploration, Candidates};
+
+use active_exploration::ActiveExploration;
+use csr_protocol::Bundle;
+
+use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
 use crate::assembly::Episode;
+use crate::device::Backend;
 use crate::diagnostics::distance_left;
+use crate::exploration::Exploration;
 use crate::trainer::subgoal_learner::SubgoalRound;
 use crate::trainer::{Learned, state_files};
 
 /// Rows per encoder pass of the novelty refresh.
 const NOVELTY_CHUNK: usize = 8192;
 
+/// HESS: the shared machinery with LESSON's slowness space, a stability schedule, and active
+/// exploration: its learner scores candidates, its actors explore toward them.
+pub(crate) struct Hess;
+
+impl Method for Hess {
+    fn learner(
+        &self,
+        config: &Config,
+        dim: usize,
+        _backend: Backend,
+        _seed: u64,
+    ) -> Option<Box<dyn MethodLearner>> {
+        Some(Box::new(new(config, dim)))
+    }
+
+    /// The lowest-scored of the bundle's candidates within `hess.candidate_distance`.
+    fn exploration(&self, config: &Config, bundle: &Bundle) -> Box<dyn Exploration> {
+        Box::new(CandidateExploration::new(
+            Candidates::from_wire(&bundle.candidates),
+            config.hess.candidate_distance,
+            config.hierarchy.subgoal_range,
+        ))
+    }
+}
+
 /// HESS's novelty, potential and exploration probability over a subgoal space of `dim`
 /// coordinates.
-pub(super) fn new(config: &Config, dim: usize) -> ActiveExploration {
+fn new(config: &Config, dim: usize) -> ActiveExploration {
     let e = &config.exploration;
     ActiveExploration::new(dim, e.count_cell_size, config.hess.success_window_episodes)
 }
