@@ -3,18 +3,17 @@
 //! each representation round), the potential of missed subgoals, and the scored candidates
 //! the actors explore toward.
 
-use crate::AgentError;
-use csr_config::Config;
-
 pub mod active_exploration;
 mod exploration;
 
 pub use exploration::{CandidateExploration, Candidates};
 
 use active_exploration::ActiveExploration;
+use csr_config::Config;
 use csr_protocol::Bundle;
 
 use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
+use crate::AgentError;
 use crate::assembly::Episode;
 use crate::device::Backend;
 use crate::diagnostics::distance_left;

@@ -2,18 +2,17 @@
 //! kernel is trained every `hlps.gp_every_episodes` with `phi` fixed
 //! ([`crate::method::hlps::gp_smoothing`]); the actors run the kernel too.
 
-use crate::AgentError;
-use crate::subgoal_space::SubgoalEncoder;
-use csr_config::Config;
-
 pub mod gp_smoothing;
 
+use csr_config::Config;
 use csr_protocol::Bundle;
 use gp_smoothing::{GpKernel, GpTrainer};
 
 use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
+use crate::AgentError;
 use crate::device::Backend;
 use crate::networks::{self, CAUSAL_ENCODER, HIGH_ACTOR, LOW_ACTOR, RND_PREDICTOR, RND_TARGET};
+use crate::subgoal_space::SubgoalEncoder;
 use crate::trainer::subgoal_learner::SubgoalRound;
 use crate::trainer::{Learned, Mean, state_files};
 

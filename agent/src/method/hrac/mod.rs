@@ -2,17 +2,16 @@
 //! `adjacency.update_every_episodes` on the explored cells, whose distance beyond `k` steps
 //! of `phi(s)` penalises the high level's subgoals.
 
-use crate::AgentError;
-use crate::device::Backend;
-use crate::td3::SubgoalActorTerm;
-use csr_config::Config;
-
 pub mod adjacency;
 
 use adjacency::Adjacency;
+use csr_config::Config;
 
 use super::{Method, MethodLearner, MethodRound, RoundTrigger, Shared};
+use crate::AgentError;
 use crate::assembly::Episode;
+use crate::device::Backend;
+use crate::td3::SubgoalActorTerm;
 use crate::trainer::subgoal_learner::SubgoalRound;
 use crate::trainer::{Learned, state_files};
 
