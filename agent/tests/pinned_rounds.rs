@@ -73,24 +73,14 @@ fn episode(id: u64) -> Episode {
 
 /// CSR's default config, shrunk so that every part trains within six episodes.
 fn config() -> (Config, Shapes) {
-    let mut config = Config::from_toml_str("version = 1", "pin.toml").unwrap();
-    config.td3.warmup_steps = 0;
-    config.td3.batch_size = 16;
-    config.td3.hidden = 16;
-    config.hierarchy.subgoal_interval = H;
+    let (mut config, shapes) = csr_agent::bench::small_run();
+    assert_eq!(config.hierarchy.subgoal_interval, H);
     config.hierarchy.off_policy_correction = true;
     config.representation.update_every_episodes = 2;
     config.representation.updates_per_round = 2;
     config.representation.batch_size = 8;
     config.exploration.rnd_update_every_episodes = 2;
     config.exploration.rnd_updates_per_round = 2;
-    let shapes = Shapes {
-        task: "test".into(),
-        obs_dim: 4,
-        action_dim: 2,
-        goal_dim: 2,
-        subgoal_dim: 2,
-    };
     (config, shapes)
 }
 
